@@ -1,0 +1,17 @@
+add_executable(hybridtrack
+  cmd_pivot.cpp
+  cmd_register.cpp
+  cmd_run.cpp
+  json_output.cpp
+  main.cpp)
+add_executable(hybridtrack::app ALIAS hybridtrack)
+target_link_libraries(hybridtrack PRIVATE
+  hybridtrack::core
+  hybridtrack::registration
+  hybridtrack::io
+  CLI11::CLI11
+  nlohmann_json::nlohmann_json
+  fmt::fmt)
+target_compile_definitions(hybridtrack PRIVATE HYBRIDTRACK_VERSION="${PROJECT_VERSION}")
+hybridtrack_set_warnings(hybridtrack)
+set_target_properties(hybridtrack PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

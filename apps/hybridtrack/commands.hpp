@@ -1,0 +1,21 @@
+#pragma once
+// The subcommands of the `hybridtrack` program, one file each. Each `add_*` registers its
+// options on `app` and, when the subcommand runs, stores the process exit code in `exit_code`.
+//
+// Exit codes: 0 success; 1 bad input (the message names the value); 2 bad command line;
+// 3 the estimate was computed but is not usable (the report says why).
+
+#include <CLI/CLI.hpp>
+
+namespace hybridtrack::app {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitInputError = 1;
+inline constexpr int kExitUsage = 2;
+inline constexpr int kExitNotUsable = 3;
+
+void add_register_command(CLI::App& app, int& exit_code);
+void add_pivot_command(CLI::App& app, int& exit_code);
+void add_run_command(CLI::App& app, int& exit_code);
+
+}  // namespace hybridtrack::app

@@ -1,0 +1,21 @@
+#pragma once
+// JSON helpers shared by the subcommands: Eigen values as arrays, atomic file output.
+
+#include <filesystem>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "hybridtrack/core/error.hpp"
+#include "hybridtrack/core/pose.hpp"
+
+namespace hybridtrack::app {
+
+/// A 4x4 transform as 16 numbers, row-major.
+nlohmann::json to_json_row_major(const Pose& T);
+/// A 3-vector as 3 numbers.
+nlohmann::json to_json(const Eigen::Vector3d& v);
+/// Writes `j` (pretty, 2-space indent) to `path` atomically.
+Result<void> write_json_file(const std::filesystem::path& path, const nlohmann::json& j);
+
+}  // namespace hybridtrack::app

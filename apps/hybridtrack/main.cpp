@@ -1,0 +1,22 @@
+// hybridtrack: hybrid magneto-optic tracking for surgical navigation.
+#include <CLI/CLI.hpp>
+#include <fmt/core.h>
+
+#include "commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"hybridtrack: hybrid magneto-optic tracking for surgical navigation", "hybridtrack"};
+  app.set_version_flag("--version", std::string("hybridtrack ") + HYBRIDTRACK_VERSION);
+  app.require_subcommand(1);
+  int exit_code = hybridtrack::app::kExitOk;
+  hybridtrack::app::add_run_command(app, exit_code);
+  hybridtrack::app::add_register_command(app, exit_code);
+  hybridtrack::app::add_pivot_command(app, exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);  // prints help, version or the usage error
+    return code == 0 ? 0 : hybridtrack::app::kExitUsage;
+  }
+  return exit_code;
+}

@@ -1,0 +1,3 @@
+add_executable(registration_bench registration_bench.cpp)
+target_link_libraries(registration_bench PRIVATE hybridtrack::registration benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(registration_bench)

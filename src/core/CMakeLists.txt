@@ -1,0 +1,9 @@
+hybridtrack_module(core
+  SOURCES
+    error.cpp
+    pose.cpp
+    sample.cpp
+    tracking_status.cpp
+  DEPS
+    Eigen3::Eigen
+    fmt::fmt)

@@ -1,0 +1,9 @@
+hybridtrack_module(io
+  SOURCES
+    csv_table.cpp
+    text_file.cpp
+    plus_sequence.cpp
+    point_pairs_csv.cpp
+    pose_series.cpp
+  DEPS
+    hybridtrack::core)

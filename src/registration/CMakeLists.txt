@@ -1,0 +1,7 @@
+hybridtrack_module(registration
+  SOURCES
+    pivot_calibration.cpp
+    point_registration.cpp
+    robust_registration.cpp
+  DEPS
+    hybridtrack::core)

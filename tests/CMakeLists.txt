@@ -1,0 +1,43 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Real recordings from other projects live in ../shared/realdata beside the checkout;
+# tests that read them skip when it is absent.
+set(HYBRIDTRACK_REALDATA_DIR "${PROJECT_SOURCE_DIR}/../shared/realdata" CACHE PATH
+    "Folder of real tracker recordings (tests skip when it does not exist)")
+
+# hybridtrack_test(<name> SOURCES ... DEPS ...): one GoogleTest executable whose test
+# cases are registered with CTest one by one.
+function(hybridtrack_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    HYBRIDTRACK_REALDATA_DIR="${HYBRIDTRACK_REALDATA_DIR}"
+    HYBRIDTRACK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  hybridtrack_set_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+hybridtrack_test(core_test
+  SOURCES core/pose_test.cpp core/tracking_status_test.cpp
+  DEPS hybridtrack::core)
+
+hybridtrack_test(registration_test
+  SOURCES registration/point_registration_test.cpp
+          registration/robust_registration_test.cpp
+          registration/pivot_calibration_test.cpp
+  DEPS hybridtrack::registration)
+
+hybridtrack_test(io_test
+  SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
+          io/pose_series_test.cpp
+  DEPS hybridtrack::io)
+
+hybridtrack_test(cli_test
+  SOURCES integration/cli_test.cpp
+  DEPS hybridtrack::io nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
+add_dependencies(cli_test hybridtrack)
+
