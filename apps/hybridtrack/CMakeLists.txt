@@ -3,7 +3,8 @@ add_executable(hybridtrack
   cmd_register.cpp
   cmd_run.cpp
   json_output.cpp
-  main.cpp)
+  main.cpp
+  validators.cpp)
 add_executable(hybridtrack::app ALIAS hybridtrack)
 target_link_libraries(hybridtrack PRIVATE
   hybridtrack::core

@@ -19,6 +19,7 @@ struct PivotArgs {
   std::string out_path;
   bool no_robust = false;
   double max_condition = 50.0;
+  double max_rms_mm = 5.0;
 };
 
 int run_pivot(const PivotArgs& args) {
@@ -36,6 +37,7 @@ int run_pivot(const PivotArgs& args) {
   registration::PivotOptions options;
   options.robust = !args.no_robust;
   options.max_condition = args.max_condition;
+  options.max_rms_mm = args.max_rms_mm;
   auto report = registration::calibrate_pivot(poses, options);
   if (!report) {
     fmt::print(stderr, "error: {}: {}\n", args.poses_path, report.error().message);
@@ -95,7 +97,9 @@ void add_pivot_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--out", args->out_path, "Write the report as JSON to this file");
   cmd->add_flag("--no-robust", args->no_robust, "Plain least squares over all poses (no outlier rejection)");
   cmd->add_option("--max-condition", args->max_condition, "Largest acceptable condition number (too little rotation)")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_number());
+  cmd->add_option("--max-rms", args->max_rms_mm, "Largest acceptable 3-D tip residual RMS in mm (default 5)")
+      ->check(positive_number());
   cmd->callback([args, &exit_code] { exit_code = run_pivot(*args); });
 }
 

@@ -133,7 +133,7 @@ void add_register_command(CLI::App& app, int& exit_code) {
   cmd->add_flag("--robust", args->robust, "Reject outlier pairs (least median of squares, then refit)");
   cmd->add_flag("--scale", args->scale, "Also estimate an isotropic scale (diagnostic)");
   cmd->add_option("--threshold", args->threshold_mm, "Robust: fixed inlier threshold in mm (default: from the data)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(non_negative_number());
   cmd->add_option("--seed", args->seed, "Robust: seed of the subset sampler");
   cmd->callback([args, &exit_code] { exit_code = run_register(*args); });
 }

@@ -94,9 +94,9 @@ void add_run_command(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<RunArgs>();
   CLI::App* cmd = app.add_subcommand("run", "Run the main job (for now: the registration demo on synthetic data)");
   cmd->add_option("--seed", args->seed, "Seed of the synthetic data");
-  cmd->add_option("--em-noise", args->em_noise_mm, "EM position noise, RMS 3-D (mm)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--em-noise", args->em_noise_mm, "EM position noise, RMS 3-D (mm)")->check(non_negative_number());
   cmd->add_option("--optical-noise", args->optical_noise_mm, "Optical position noise, RMS 3-D (mm)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(non_negative_number());
   cmd->callback([args, &exit_code] { exit_code = run_demo(*args); });
 }
 

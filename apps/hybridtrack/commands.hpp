@@ -14,6 +14,10 @@ inline constexpr int kExitInputError = 1;
 inline constexpr int kExitUsage = 2;
 inline constexpr int kExitNotUsable = 3;
 
+/// Command-line validators with short messages that name the value.
+CLI::Validator positive_number();
+CLI::Validator non_negative_number();
+
 void add_register_command(CLI::App& app, int& exit_code);
 void add_pivot_command(CLI::App& app, int& exit_code);
 void add_run_command(CLI::App& app, int& exit_code);

@@ -82,6 +82,10 @@ std::string PivotReport::degeneracy() const {
                        "pivot the tool further",
                        condition_number, max_condition, rotation_spread_deg);
   }
+  if (rms_mm > max_rms_mm) {
+    return fmt::format("tip residual RMS {:.3g} mm exceeds {:.3g} mm: the tip did not stay in one place", rms_mm,
+                       max_rms_mm);
+  }
   if (2 * rejected.size() >= pose_count) {
     return fmt::format("{} of {} poses rejected as outliers", rejected.size(), pose_count);
   }
@@ -167,6 +171,7 @@ Result<PivotReport> calibrate_pivot(std::span<const Pose> poses, const PivotOpti
   report.pose_count = n;
   report.condition_number = fit.condition;
   report.max_condition = options.max_condition;
+  report.max_rms_mm = options.max_rms_mm;
   report.rotation_spread_deg = rotation_spread_deg(poses, inliers);
   double sum_sq = 0.0;
   for (const std::size_t i : inliers) {

@@ -121,7 +121,7 @@ TEST_F(Cli, RegisterBadInputNamesTheValueAndFails) {
 
   const CliResult threshold = run("register --robust --threshold -1 --pairs " + path("bad.csv"));
   EXPECT_EQ(threshold.exit_code, 2);
-  EXPECT_NE(threshold.output.find("-1"), std::string::npos) << threshold.output;
+  EXPECT_NE(threshold.output.find("-1 must be >= 0"), std::string::npos) << threshold.output;
 }
 
 TEST_F(Cli, PivotOnSyntheticCsvKnownAnswer) {
@@ -189,6 +189,32 @@ TEST_F(Cli, PivotOnRealBardRecording) {
   const auto robust_tip = jr.at("tip_in_tool").get<std::vector<double>>();
   EXPECT_LT(std::hypot(robust_tip[0] - tip[0], robust_tip[1] - tip[1], robust_tip[2] - tip[2]), 2.0);
   EXPECT_TRUE(jr.at("usable").get<bool>());
+}
+
+// A real recording that is not a pivot (a stylus touching eight landmarks) must not give a
+// usable pivot calibration.
+TEST_F(Cli, PivotOnARealNonPivotRecordingIsNotUsable) {
+  const auto file = realdata() / "pluslibdata/TestImages/EightLandmarkPointsTrackedForPhantomRegistration.igs.mha";
+  if (!std::filesystem::exists(file)) GTEST_SKIP() << "real data not present: " << file;
+  const CliResult r = run("pivot --poses " + file.string() + " --transform StylusToTracker --out " + path("p.json"));
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find("did not stay in one place"), std::string::npos) << r.output;
+  const nlohmann::json j = read_json("p.json");
+  EXPECT_FALSE(j.at("usable").get<bool>());
+  EXPECT_EQ(j.at("transform").get<std::string>(), "StylusToTracker");
+  const CliResult ambiguous = run("pivot --poses " + file.string());
+  EXPECT_EQ(ambiguous.exit_code, 1);
+  EXPECT_NE(ambiguous.output.find("ReferenceToTracker, StylusToTracker"), std::string::npos) << ambiguous.output;
+}
+
+TEST_F(Cli, NumericOptionsAreValidatedWithShortMessages) {
+  write("p.csv", "tx,ty,tz,qw,qx,qy,qz\n0,0,0,1,0,0,0\n");
+  const CliResult zero = run("pivot --poses " + path("p.csv") + " --max-condition 0");
+  EXPECT_EQ(zero.exit_code, 2);
+  EXPECT_NE(zero.output.find("0 must be > 0"), std::string::npos) << zero.output;
+  const CliResult word = run("pivot --poses " + path("p.csv") + " --max-rms abc");
+  EXPECT_EQ(word.exit_code, 2);
+  EXPECT_NE(word.output.find("'abc' is not a finite number"), std::string::npos) << word.output;
 }
 
 // Real recordings: a 5-DOF NDI Aurora sensor pivoted (IGSTK test data, columns

@@ -129,6 +129,25 @@ TEST(PivotCalibration, SmallSweepIsReportedAsNotUsable) {
   EXPECT_LT(r->rotation_spread_deg, 2.0);
 }
 
+TEST(PivotCalibration, ATipThatWandersIsNotUsable) {
+  // The tool rotates enough, but its tip slides over 100 mm instead of staying in a divot.
+  std::mt19937_64 rng(35);
+  auto poses = pivot_poses(rng, 100, 30.0, 0.0);
+  std::uniform_real_distribution<double> slide(-50.0, 50.0);
+  for (auto& p : poses) {
+    p = *Pose::from_quaternion(p.rotation(), p.translation() + Eigen::Vector3d(slide(rng), slide(rng), 0.0));
+  }
+  auto r = calibrate_pivot(poses, PivotOptions{.robust = false});
+  ASSERT_TRUE(r);
+  EXPECT_GT(r->rms_mm, 5.0);
+  EXPECT_FALSE(r->usable());
+  EXPECT_NE(r->degeneracy().find("did not stay in one place"), std::string::npos) << r->degeneracy();
+  // A looser limit accepts the same data: the limit is the caller's.
+  auto loose = calibrate_pivot(poses, PivotOptions{.robust = false, .max_rms_mm = 1000.0});
+  ASSERT_TRUE(loose);
+  EXPECT_TRUE(loose->usable());
+}
+
 TEST(PivotCalibration, TooFewPoses) {
   std::vector<Pose> two(2);
   auto r = calibrate_pivot(two);

@@ -25,6 +25,9 @@ struct PivotOptions {
   /// Condition number of the stacked system above which the rotation is too little to
   /// determine the tip (the report is then not usable). Tip error grows with it.
   double max_condition = 50.0;
+  /// Largest acceptable RMS of the 3-D tip residual over the poses kept (mm). Above it the
+  /// tip did not stay in the divot (or the data is not a pivot), and the report is not usable.
+  double max_rms_mm = 5.0;
   /// Robust mode: minimal subsets tried, sampler seed, outlier cut (sigma), fixed
   /// threshold (mm, 0 = derived) and its floor (mm).
   std::size_t max_trials = 500;
@@ -48,11 +51,12 @@ struct [[nodiscard]] PivotReport {
   /// 1-sigma uncertainty of the tip offset per axis (mm), from the residuals and the
   /// normal matrix: sigma^2 (A^T A)^-1.
   Eigen::Vector3d tip_sd_mm = Eigen::Vector3d::Zero();
-  double max_condition = 50.0;        ///< the limit this report was judged against
+  double max_condition = 50.0;        ///< the conditioning limit this report was judged against
+  double max_rms_mm = 5.0;            ///< the residual limit this report was judged against (mm)
 
   /// Says why the report is not usable ("too little rotation: ..."), empty when it is.
   [[nodiscard]] std::string degeneracy() const;
-  /// Finite, well conditioned, and at least half the poses kept.
+  /// Finite, well conditioned, residual RMS within its limit, and at least half the poses kept.
   [[nodiscard]] bool usable() const;
 };
 

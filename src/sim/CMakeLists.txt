@@ -1,0 +1,9 @@
+hybridtrack_module(sim
+  SOURCES
+    em_field.cpp
+    em_solver.cpp
+    optical_tracker.cpp
+    occluders.cpp
+  DEPS
+    hybridtrack::core
+    hybridtrack::registration)
