@@ -17,12 +17,14 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
+find_package(tomlplusplus REQUIRED)
 
 include(cmake/HybridtrackTarget.cmake)
 
 add_subdirectory(src/core)
 add_subdirectory(src/registration)
 add_subdirectory(src/io)
+add_subdirectory(src/sim)
 add_subdirectory(apps/hybridtrack)
 
 if(HYBRIDTRACK_BUILD_TESTS)

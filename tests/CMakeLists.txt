@@ -41,3 +41,9 @@ hybridtrack_test(cli_test
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
 add_dependencies(cli_test hybridtrack)
 
+
+hybridtrack_test(sim_test
+  SOURCES sim/em_field_test.cpp sim/em_solver_test.cpp sim/occluders_test.cpp sim/optical_tracker_test.cpp
+          sim/scene_file_test.cpp sim/trajectory_test.cpp
+  DEPS hybridtrack::sim)
+target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

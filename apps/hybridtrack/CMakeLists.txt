@@ -2,6 +2,7 @@ add_executable(hybridtrack
   cmd_pivot.cpp
   cmd_register.cpp
   cmd_run.cpp
+  cmd_simulate.cpp
   json_output.cpp
   main.cpp
   validators.cpp)
@@ -10,6 +11,7 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::core
   hybridtrack::registration
   hybridtrack::io
+  hybridtrack::sim
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   fmt::fmt)

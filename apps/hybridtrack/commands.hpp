@@ -21,5 +21,6 @@ CLI::Validator non_negative_number();
 void add_register_command(CLI::App& app, int& exit_code);
 void add_pivot_command(CLI::App& app, int& exit_code);
 void add_run_command(CLI::App& app, int& exit_code);
+void add_simulate_command(CLI::App& app, int& exit_code);
 
 }  // namespace hybridtrack::app

@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   hybridtrack::app::add_run_command(app, exit_code);
   hybridtrack::app::add_register_command(app, exit_code);
   hybridtrack::app::add_pivot_command(app, exit_code);
+  hybridtrack::app::add_simulate_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

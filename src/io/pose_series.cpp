@@ -82,10 +82,6 @@ Result<PoseSeries> read_sequence_poses(const std::filesystem::path& path, const 
   }
   auto frames = extract_transform(*file, name);
   if (!frames) return std::unexpected(frames.error());
-  if (frames->empty()) {
-    return fail(ErrorCode::NotFound, fmt::format("{}: no transform named '{}' (transforms: {})", path.string(), name,
-                                                 fmt::join(file->transform_names(), ", ")));
-  }
   PoseSeries series;
   series.transform_name = name;
   for (const SequenceTransform& f : *frames) {

@@ -1,17 +1,21 @@
 #include "hybridtrack/sim/em_field.hpp"
 
+#include <fmt/format.h>
+
 #include <cassert>
 #include <cmath>
 #include <string>
 
-#include <fmt/format.h>
-
 namespace hybridtrack::sim {
 namespace {
 
-bool finite_vec(const Eigen::Vector3d& v) { return v.allFinite(); }
+bool finite_vec(const Eigen::Vector3d& v) {
+  return v.allFinite();
+}
 
-bool positive_finite(double x) { return std::isfinite(x) && x > 0.0; }
+bool positive_finite(double x) {
+  return std::isfinite(x) && x > 0.0;
+}
 
 /// Sum of the fields at `p` of the dipoles that `primary` (a field as a function of the
 /// position, emitter frame) induces in every distorter. First order: no distorter-distorter
@@ -77,8 +81,8 @@ Result<void> validate(const EmEnvironment& environment) {
       return fail(ErrorCode::InvalidArgument, fmt::format("rod {}: axis norm {:.9g} is not 1", i, r.axis.norm()));
     }
     if (!positive_finite(r.length_mm) || !positive_finite(r.diameter_mm)) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("rod {}: length {} mm and diameter {} mm must be positive",
-                                                          i, r.length_mm, r.diameter_mm));
+      return fail(ErrorCode::InvalidArgument, fmt::format("rod {}: length {} mm and diameter {} mm must be positive", i,
+                                                          r.length_mm, r.diameter_mm));
     }
     if (!positive_finite(r.mu_r)) {
       return fail(ErrorCode::InvalidArgument, fmt::format("rod {}: mu_r {} is not positive", i, r.mu_r));
@@ -120,7 +124,8 @@ Eigen::Vector3d rod_segment_moment(const InducedRod& rod, const Eigen::Vector3d&
   const double n_transverse = 0.5 * (1.0 - n_axial);
   const double chi_axial = chi / (1.0 + n_axial * chi);
   const double chi_transverse = chi / (1.0 + n_transverse * chi);
-  const double volume = kPi * 0.25 * rod.diameter_mm * rod.diameter_mm * rod.length_mm / static_cast<double>(rod.segments);
+  const double volume =
+      kPi * 0.25 * rod.diameter_mm * rod.diameter_mm * rod.length_mm / static_cast<double>(rod.segments);
   const Eigen::Vector3d h_axial = rod.axis.dot(h_fu) * rod.axis;
   const Eigen::Vector3d h_transverse = h_fu - h_axial;
   return volume * (chi_axial * h_axial + chi_transverse * h_transverse);
@@ -142,8 +147,7 @@ Eigen::Vector3d background_field(const EmEnvironment& environment, const Eigen::
   return earth + induced_field(environment, p_in_emitter, [&earth](const Eigen::Vector3d&) { return earth; });
 }
 
-EmRawCycle measure_raw_cycle(const EmEmitter& emitter, const EmEnvironment& environment,
-                             const Pose& T_emitter_sensor) {
+EmRawCycle measure_raw_cycle(const EmEmitter& emitter, const EmEnvironment& environment, const Pose& T_emitter_sensor) {
   const Eigen::Matrix3d R_emitter_sensor = T_emitter_sensor.rotation_matrix();
   const Eigen::Vector3d& p = T_emitter_sensor.translation();
   const Eigen::Vector3d background = background_field(environment, p);

@@ -1,11 +1,11 @@
 #include "hybridtrack/sim/em_solver.hpp"
 
-#include <cmath>
+#include <fmt/format.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
-#include <fmt/format.h>
+#include <cmath>
 
 namespace hybridtrack::sim {
 namespace {
@@ -71,33 +71,48 @@ Result<void> check_input(const Eigen::Matrix3d& S, double coil_moment) {
 
 Eigen::Vector3d hemisphere_axis(Hemisphere hemisphere) noexcept {
   switch (hemisphere) {
-    case Hemisphere::Forward: return Eigen::Vector3d::UnitX();
-    case Hemisphere::Aft: return -Eigen::Vector3d::UnitX();
-    case Hemisphere::Upper: return -Eigen::Vector3d::UnitZ();
-    case Hemisphere::Lower: return Eigen::Vector3d::UnitZ();
-    case Hemisphere::Left: return -Eigen::Vector3d::UnitY();
-    case Hemisphere::Right: return Eigen::Vector3d::UnitY();
+    case Hemisphere::Forward:
+      return Eigen::Vector3d::UnitX();
+    case Hemisphere::Aft:
+      return -Eigen::Vector3d::UnitX();
+    case Hemisphere::Upper:
+      return -Eigen::Vector3d::UnitZ();
+    case Hemisphere::Lower:
+      return Eigen::Vector3d::UnitZ();
+    case Hemisphere::Left:
+      return -Eigen::Vector3d::UnitY();
+    case Hemisphere::Right:
+      return Eigen::Vector3d::UnitY();
   }
   return Eigen::Vector3d::UnitX();
 }
 
 std::string_view to_string(Hemisphere hemisphere) noexcept {
   switch (hemisphere) {
-    case Hemisphere::Forward: return "forward";
-    case Hemisphere::Aft: return "aft";
-    case Hemisphere::Upper: return "upper";
-    case Hemisphere::Lower: return "lower";
-    case Hemisphere::Left: return "left";
-    case Hemisphere::Right: return "right";
+    case Hemisphere::Forward:
+      return "forward";
+    case Hemisphere::Aft:
+      return "aft";
+    case Hemisphere::Upper:
+      return "upper";
+    case Hemisphere::Lower:
+      return "lower";
+    case Hemisphere::Left:
+      return "left";
+    case Hemisphere::Right:
+      return "right";
   }
   return "unknown";
 }
 
 std::string_view to_string(EmTermination termination) noexcept {
   switch (termination) {
-    case EmTermination::Converged: return "converged";
-    case EmTermination::MaxIterations: return "max iterations";
-    case EmTermination::Stalled: return "stalled";
+    case EmTermination::Converged:
+      return "converged";
+    case EmTermination::MaxIterations:
+      return "max iterations";
+    case EmTermination::Stalled:
+      return "stalled";
   }
   return "unknown";
 }
@@ -155,6 +170,7 @@ Result<EmSolveReport> solve_pose(const Eigen::Matrix3d& S_measured, const EmSolv
   constexpr double kLambdaInitial = 1e-4;
   constexpr double kLambdaMax = 1e10;
   constexpr double kLambdaConvergenceLimit = 1.0;  // a small step counts as convergence only if not over-damped
+  constexpr double kRelativeDecreaseFloor = 1e-13;
   double lambda = kLambdaInitial;
   EmSolveReport report;
   report.max_field_residual = options.max_field_residual;
@@ -173,7 +189,11 @@ Result<EmSolveReport> solve_pose(const Eigen::Matrix3d& S_measured, const EmSolv
     const Eigen::Matrix3d S_new = evaluate(p_new, q_new.toRotationMatrix(), K, nullptr);
     const Vector9d residual_new = Eigen::Map<const Vector9d>(S_new.data()) - s_measured;
     const double cost_new = residual_new.squaredNorm();
-    const bool small_step = dp.norm() < options.step_tolerance_mm && dtheta.norm() < options.step_tolerance_rad;
+    // Converged when the step is below both tolerances, or when the linear model predicts a
+    // misfit decrease below the rounding of the misfit itself (a smaller step cannot be judged).
+    const double predicted_decrease = -(2.0 * gradient.dot(step) + step.dot(JtJ * step));
+    const bool small_step = (dp.norm() < options.step_tolerance_mm && dtheta.norm() < options.step_tolerance_rad) ||
+                            predicted_decrease <= kRelativeDecreaseFloor * cost;
     const bool finite_step = step.allFinite() && std::isfinite(cost_new);
     if (finite_step && cost_new <= cost) {
       p = p_new;

@@ -1,17 +1,19 @@
 #include "hybridtrack/sim/optical_tracker.hpp"
 
+#include <fmt/format.h>
+
 #include <cassert>
 #include <cmath>
 #include <numbers>
-
-#include <fmt/format.h>
 
 #include "hybridtrack/registration/point_registration.hpp"
 
 namespace hybridtrack::sim {
 namespace {
 
-bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
+bool finite(const Eigen::Vector3d& v) {
+  return v.allFinite();
+}
 
 std::unexpected<Error> bad_field(const char* name, double value, const char* requirement) {
   return fail(ErrorCode::InvalidArgument, fmt::format("optical tracker {} = {} must be {}", name, value, requirement));
@@ -31,8 +33,8 @@ Result<OpticalTool> OpticalTool::create(std::uint32_t tool_id, std::span<const E
                 fmt::format("tool {}: {} LED positions but {} emission directions", tool_id, n, n_leds_in_tool.size()));
   }
   if (n < kMinVisibleLeds || n > kMaxLedsPerTool) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("tool {}: {} LEDs, need {} to {}", tool_id, n,
-                                                        kMinVisibleLeds, kMaxLedsPerTool));
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("tool {}: {} LEDs, need {} to {}", tool_id, n, kMinVisibleLeds, kMaxLedsPerTool));
   }
   if (!std::isfinite(emission_half_angle_rad) || emission_half_angle_rad <= 0.0 ||
       emission_half_angle_rad > std::numbers::pi / 2.0) {
@@ -159,7 +161,8 @@ double OpticalTracker::lateral_sigma_mm(double range_mm) const {
 }
 
 double OpticalTracker::depth_sigma_mm(double range_mm) const {
-  const double triangulation = std::numbers::sqrt2 * config_.angular_sigma_rad * range_mm * range_mm / config_.baseline_mm;
+  const double triangulation =
+      std::numbers::sqrt2 * config_.angular_sigma_rad * range_mm * range_mm / config_.baseline_mm;
   return std::hypot(config_.floor_sigma_mm, triangulation);
 }
 

@@ -1,9 +1,9 @@
 #include "hybridtrack/sim/em_field.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace hybridtrack::sim {
 namespace {
@@ -32,7 +32,7 @@ TEST(DipoleField, OnAxisIsTwoKmOverRCubed) {
 
 TEST(DipoleField, EquatorialIsMinusKmOverRCubed) {
   const Eigen::Vector3d m(kM, 0.0, 0.0);
-  for (const Eigen::Vector3d dir : {Eigen::Vector3d(0, 1, 0), Eigen::Vector3d(0, 0.6, -0.8)}) {
+  for (const Eigen::Vector3d& dir : {Eigen::Vector3d(0, 1, 0), Eigen::Vector3d(0, 0.6, -0.8)}) {
     const double r = 250.0;
     const Eigen::Vector3d h = dipole_field(m, r * dir);
     const double expected = -kDipoleConstant * kM / (r * r * r);
@@ -72,17 +72,18 @@ TEST(EmEmitter, CouplingColumnsAreCoilFieldsInTheSensorFrame) {
 }
 
 TEST(EmEmitter, CoilMatrixWithErrorsHasTheStatedGainsAndAngles) {
-  EXPECT_LT((coil_matrix_with_errors(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()) - Eigen::Matrix3d::Identity())
-                .norm(),
-            1e-15);
+  EXPECT_LT(
+      (coil_matrix_with_errors(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()) - Eigen::Matrix3d::Identity()).norm(),
+      1e-15);
   const Eigen::Vector3d gains(1e-3, -2e-3, 0.5e-3);
   const Eigen::Vector3d tilts(1e-3, 2e-3, -3e-3);
   const Eigen::Matrix3d C = coil_matrix_with_errors(gains, tilts);
   for (int j = 0; j < 3; ++j) EXPECT_NEAR(C.col(j).norm(), 1.0 + gains(j), 1e-15);
   const auto angle = [&](int a, int b) { return std::acos(C.col(a).normalized().dot(C.col(b).normalized())); };
-  EXPECT_NEAR(angle(0, 1), kPi / 2 - tilts(0), 1e-12);
-  EXPECT_NEAR(angle(1, 2), kPi / 2 - tilts(1), 1e-12);
-  EXPECT_NEAR(angle(2, 0), kPi / 2 - tilts(2), 1e-12);
+  // Exact to first order; the second-order terms are ~ t^3 / 2 ~ 1e-9 rad here.
+  EXPECT_NEAR(angle(0, 1), kPi / 2 - tilts(0), 1e-8);
+  EXPECT_NEAR(angle(1, 2), kPi / 2 - tilts(1), 1e-8);
+  EXPECT_NEAR(angle(2, 0), kPi / 2 - tilts(2), 1e-8);
   EmEmitter emitter;
   emitter.coil_matrix = C;
   EXPECT_LT((emitter.moment(1) - kM * C.col(1)).norm(), 1e-6);

@@ -1,9 +1,10 @@
 #include "hybridtrack/sim/occluders.hpp"
 
+#include <gtest/gtest.h>
+
 #include <array>
 #include <cmath>
-
-#include <gtest/gtest.h>
+#include <numbers>
 
 namespace hybridtrack::sim {
 namespace {
@@ -68,12 +69,12 @@ TEST(SegmentDistance, KnownAnswers) {
                                           Eigen::Vector3d(0, -1, 7), Eigen::Vector3d(0, 1, 7)),
               7.0, 1e-12);
   // Collinear, separated by a 3 mm gap.
-  EXPECT_NEAR(segment_segment_distance_mm(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(2, 0, 0),
-                                          Eigen::Vector3d(5, 0, 0), Eigen::Vector3d(9, 0, 0)),
+  EXPECT_NEAR(segment_segment_distance_mm(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(2, 0, 0), Eigen::Vector3d(5, 0, 0),
+                                          Eigen::Vector3d(9, 0, 0)),
               3.0, 1e-12);
   // Closest points at end points: (1,0,0) and (4,4,0) -> 5.
-  EXPECT_NEAR(segment_segment_distance_mm(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 0),
-                                          Eigen::Vector3d(4, 4, 0), Eigen::Vector3d(4, 9, 0)),
+  EXPECT_NEAR(segment_segment_distance_mm(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(4, 4, 0),
+                                          Eigen::Vector3d(4, 9, 0)),
               5.0, 1e-12);
 }
 
@@ -88,7 +89,7 @@ TEST(Box, SegmentThroughBlocksAndBesideMisses) {
 }
 
 TEST(Box, GrazingAFaceOrAnEdgeDoesNotBlock) {
-  EXPECT_FALSE(kBox.blocks(Eigen::Vector3d(-50, 20, 0), Eigen::Vector3d(50, 20, 0)));   // in the y = 20 face
+  EXPECT_FALSE(kBox.blocks(Eigen::Vector3d(-50, 20, 0), Eigen::Vector3d(50, 20, 0)));    // in the y = 20 face
   EXPECT_FALSE(kBox.blocks(Eigen::Vector3d(-50, 20, 30), Eigen::Vector3d(50, 20, 30)));  // along an edge
   EXPECT_TRUE(kBox.blocks(Eigen::Vector3d(-50, 19.99, 0), Eigen::Vector3d(50, 19.99, 0)));
 }
@@ -103,7 +104,7 @@ TEST(Box, SegmentEndingBeforeTheBoxDoesNotBlock) {
 
 TEST(Box, RotatedBoxUsesItsOwnFrame) {
   // A 20 mm cube turned 45 deg about z: its corners reach 14.14 mm along world x.
-  const Box cube{*Pose::from_rotation_vector(Eigen::Vector3d(0, 0, M_PI / 4.0), Eigen::Vector3d::Zero()),
+  const Box cube{*Pose::from_rotation_vector(Eigen::Vector3d(0, 0, std::numbers::pi / 4.0), Eigen::Vector3d::Zero()),
                  Eigen::Vector3d(10, 10, 10)};
   const Box unrotated{Pose::identity(), Eigen::Vector3d(10, 10, 10)};
   const Eigen::Vector3d from(12, -50, 0);
@@ -112,16 +113,18 @@ TEST(Box, RotatedBoxUsesItsOwnFrame) {
   EXPECT_FALSE(unrotated.blocks(from, to));
   EXPECT_FALSE(cube.blocks(Eigen::Vector3d(14.5, -50, 0), Eigen::Vector3d(14.5, 50, 0)));
   // Translated as well: the same test moved by (100, 200, 300).
-  const Box moved{*Pose::from_rotation_vector(Eigen::Vector3d(0, 0, M_PI / 4.0), Eigen::Vector3d(100, 200, 300)),
-                  Eigen::Vector3d(10, 10, 10)};
+  const Box moved{
+      *Pose::from_rotation_vector(Eigen::Vector3d(0, 0, std::numbers::pi / 4.0), Eigen::Vector3d(100, 200, 300)),
+      Eigen::Vector3d(10, 10, 10)};
   const Eigen::Vector3d shift(100, 200, 300);
   EXPECT_TRUE(moved.blocks(from + shift, to + shift));
   EXPECT_FALSE(moved.blocks(from, to));
 }
 
 TEST(Occluder, VariantAndListDispatch) {
-  const std::array<Occluder, 2> scene{Occluder{kCapsule}, Occluder{Box{
-      *Pose::from_rotation_vector(Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0, 500)), Eigen::Vector3d(10, 10, 10)}}};
+  const std::array<Occluder, 2> scene{
+      Occluder{kCapsule}, Occluder{Box{*Pose::from_rotation_vector(Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0, 500)),
+                                       Eigen::Vector3d(10, 10, 10)}}};
   EXPECT_TRUE(blocks(scene[0], Eigen::Vector3d(-50, 0, 50), Eigen::Vector3d(50, 0, 50)));
   EXPECT_FALSE(blocks(scene[1], Eigen::Vector3d(-50, 0, 50), Eigen::Vector3d(50, 0, 50)));
   EXPECT_TRUE(any_blocks(scene, Eigen::Vector3d(-50, 0, 500), Eigen::Vector3d(50, 0, 500)));

@@ -20,10 +20,9 @@
 /// - Each cycle also measures with all coils off and subtracts that reading, which cancels a
 ///   constant background (Earth field and its induced part): see `measure_raw_cycle`.
 
+#include <Eigen/Core>
 #include <random>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/pose.hpp"
@@ -54,7 +53,7 @@ inline constexpr double kTypicalEarthFieldFu = 0.04;
 /// 3x3 matrix near I (see `coil_matrix_with_errors`), which is the source of the device's small,
 /// smooth intrinsic error when an ideal-model solver (`em_solver.hpp`) reads it.
 struct EmEmitter {
-  double coil_moment = kDefaultCoilMoment;                   ///< nominal moment per coil (A mm^2)
+  double coil_moment = kDefaultCoilMoment;                    ///< nominal moment per coil (A mm^2)
   Eigen::Matrix3d coil_matrix = Eigen::Matrix3d::Identity();  ///< col j: coil j direction x gain
 
   /// Moment of coil `coil` (0, 1, 2 = x, y, z) in the emitter frame (A mm^2).
@@ -64,7 +63,8 @@ struct EmEmitter {
 /// A coil matrix with gain errors and non-orthogonality (dimensionless, rad):
 /// col 0 = (1 + g0)(cos t0 x + sin t0 y), col 1 = (1 + g1)(cos t1 y + sin t1 z),
 /// col 2 = (1 + g2)(cos t2 z + sin t2 x): the x coil leans towards y by t0, y towards z by t1,
-/// z towards x by t2, so the coil pairs (x,y), (y,z), (z,x) are 90 deg - t0, t1, t2 apart.
+/// z towards x by t2, so the coil pairs (x,y), (y,z), (z,x) are 90 deg - t0, t1, t2 apart
+/// (to first order in the tilts).
 [[nodiscard]] Eigen::Matrix3d coil_matrix_with_errors(const Eigen::Vector3d& gain_error,
                                                       const Eigen::Vector3d& tilt_rad);
 
@@ -126,8 +126,8 @@ struct EmEnvironment {
 
 /// Field of all distorters' induced dipoles at `p_in_emitter` when coil `coil` is on,
 /// emitter frame (fu). First order: each distorter sees the coil's primary field only.
-[[nodiscard]] Eigen::Vector3d secondary_coil_field(const EmEmitter& emitter, const EmEnvironment& environment,
-                                                   int coil, const Eigen::Vector3d& p_in_emitter);
+[[nodiscard]] Eigen::Vector3d secondary_coil_field(const EmEmitter& emitter, const EmEnvironment& environment, int coil,
+                                                   const Eigen::Vector3d& p_in_emitter);
 
 /// Background with all coils off at `p_in_emitter`: the Earth field plus the field of the
 /// dipoles it induces in the distorters, emitter frame (fu).

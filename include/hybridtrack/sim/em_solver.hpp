@@ -12,10 +12,9 @@
 /// Steiner, Jones, "Magnetic position and orientation tracking system", IEEE Trans. Aerosp.
 /// Electron. Syst. AES-15(5), 1979). The model is even in p, hence the hemisphere option.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string_view>
-
-#include <Eigen/Core>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/pose.hpp"
@@ -43,19 +42,20 @@ enum class Hemisphere : std::uint8_t {
 
 /// Settings of `solve_pose`.
 struct EmSolverOptions {
-  double coil_moment = kDefaultCoilMoment;   ///< moment the ideal model assumes per coil (A mm^2), > 0
+  double coil_moment = kDefaultCoilMoment;      ///< moment the ideal model assumes per coil (A mm^2), > 0
   Hemisphere hemisphere = Hemisphere::Forward;  ///< half-space the solution is put in
-  int max_iterations = 50;                   ///< cap on Levenberg-Marquardt iterations, >= 1
-  double step_tolerance_mm = 1e-9;           ///< converged when |dp| < this (mm) ...
-  double step_tolerance_rad = 1e-11;         ///< ... and |d theta| < this (rad)
+  int max_iterations = 50;                      ///< cap on Levenberg-Marquardt iterations, >= 1
+  double step_tolerance_mm = 1e-7;              ///< converged when |dp| < this (mm) ...
+  double step_tolerance_rad = 1e-9;             ///< ... and |d theta| < this (rad)
   /// `usable()` requires field_residual <= this (relative). Noise at the Flock of Birds level
-  /// gives ~0.5 % at 305 mm and ~4 % at 600 mm; distortion raises it.
+  /// (`field_noise_sigma`) leaves ~0.1 % at 305 mm and ~0.7 % at 600 mm; a 150 x 10 mm steel rod
+  /// 70 mm from a sensor at 305 mm leaves ~3.5 %. The default only rejects gross misfits.
   double max_field_residual = 0.2;
 };
 
 /// Why `solve_pose` stopped.
 enum class EmTermination : std::uint8_t {
-  Converged,      ///< the last step was below both step tolerances
+  Converged,      ///< the last step was below both step tolerances (or at the rounding floor)
   MaxIterations,  ///< `max_iterations` reached before convergence
   Stalled,        ///< no step reduced the misfit even with heavy damping
 };
@@ -65,10 +65,10 @@ enum class EmTermination : std::uint8_t {
 
 /// Result of one pose solve. Check `usable()` before using the pose.
 struct [[nodiscard]] EmSolveReport {
-  Pose T_emitter_sensor;          ///< sensor frame into the emitter frame (mm), in the chosen hemisphere
-  double field_residual = 0.0;    ///< ||S - S_model||_F / ||S||_F at the solution (dimensionless)
-  int iterations = 0;             ///< Levenberg-Marquardt iterations taken (accepted or not)
-  bool converged = false;         ///< termination == Converged
+  Pose T_emitter_sensor;        ///< sensor frame into the emitter frame (mm), in the chosen hemisphere
+  double field_residual = 0.0;  ///< ||S - S_model||_F / ||S||_F at the solution (dimensionless)
+  int iterations = 0;           ///< Levenberg-Marquardt iterations taken (accepted or not)
+  bool converged = false;       ///< termination == Converged
   EmTermination termination = EmTermination::MaxIterations;
   double max_field_residual = 0.2;  ///< the threshold `usable()` applies (copied from the options)
 
@@ -90,7 +90,8 @@ struct [[nodiscard]] EmSolveReport {
 /// Pose from a measured coupling matrix (fu, sensor frame, columns = coils): the closed form,
 /// then Levenberg-Marquardt over 6 DOF (position increment in mm, right rotation increment
 /// R <- R exp([d theta]x) in rad) minimising ||S_measured - S_model(p, R)||_F^2 with the analytic
-/// Jacobian, stopping when a step is below both tolerances or at `max_iterations`; the result
+/// Jacobian, stopping when a step is below both tolerances (or its predicted misfit decrease is
+/// below 1e-13 of the misfit, i.e. at the rounding floor) or at `max_iterations`; the result
 /// is put in `options.hemisphere`. No heap allocation on success. Fails (InvalidArgument or
 /// Degenerate) on non-finite or zero S or invalid options; a fit that does not converge is a
 /// report with `converged == false`, not an error.
@@ -111,7 +112,7 @@ struct EmJitter {
 /// Per-entry noise sigma (fu) that gives a 3-D position jitter of `position_rms_mm` at
 /// `range_mm`: by default the Flock of Birds resolution, 0.5 mm at 305 mm (12 in). The angle
 /// jitter that comes with it is `predicted_jitter(coil_moment, sigma, range_mm).angle_rms_rad`
-/// (about 0.25 deg at 305 mm; the nominal figure is 0.2 deg). Jitter then grows as range^4
+/// (0.19 deg at 305 mm, matching the nominal 0.2 deg). Jitter then grows as range^4
 /// (position) and range^3 (angle).
 [[nodiscard]] double field_noise_sigma(double coil_moment, double position_rms_mm = 0.5, double range_mm = 305.0);
 

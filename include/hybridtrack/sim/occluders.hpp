@@ -8,10 +8,9 @@
 /// open solid. A segment that only touches the surface (tangent to a capsule, lying in
 /// a box face, grazing an edge) does not block. A zero-length segment blocks nothing.
 
+#include <Eigen/Core>
 #include <span>
 #include <variant>
-
-#include <Eigen/Core>
 
 #include "hybridtrack/core/pose.hpp"
 
@@ -32,7 +31,7 @@ struct Capsule {
 /// An oriented box: |x_i| < half_extents_mm(i) in its own frame `box`, placed by
 /// `T_world_box` (maps box-frame points into the world frame).
 struct Box {
-  Pose T_world_box;                                         ///< box frame into world frame (mm)
+  Pose T_world_box;                                           ///< box frame into world frame (mm)
   Eigen::Vector3d half_extents_mm = Eigen::Vector3d::Zero();  ///< half side lengths along box x, y, z (mm)
 
   /// True when the open segment `from`-`to` (world frame, mm) passes through the box

@@ -15,6 +15,7 @@
 /// Not modelled: self-occlusion by the tool body, LED mix-ups, reflections, motion of a
 /// tool during its firing sequence (one pose per call).
 
+#include <Eigen/Core>
 #include <array>
 #include <bitset>
 #include <cstddef>
@@ -22,8 +23,6 @@
 #include <limits>
 #include <random>
 #include <span>
-
-#include <Eigen/Core>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/pose.hpp"
@@ -48,10 +47,10 @@ class OpticalTool {
   /// `p_tip_in_tool` the point the tool reports (tip of a stylus; tool frame, mm).
   /// Fails (InvalidArgument) on mismatched counts, fewer than 3 or more than
   /// kMaxLedsPerTool LEDs, NaN/Inf, a zero direction or a half-angle outside (0, pi/2].
-  [[nodiscard]] static Result<OpticalTool> create(std::uint32_t tool_id, std::span<const Eigen::Vector3d> p_leds_in_tool,
+  [[nodiscard]] static Result<OpticalTool> create(std::uint32_t tool_id,
+                                                  std::span<const Eigen::Vector3d> p_leds_in_tool,
                                                   std::span<const Eigen::Vector3d> n_leds_in_tool,
-                                                  double emission_half_angle_rad,
-                                                  const Eigen::Vector3d& p_tip_in_tool);
+                                                  double emission_half_angle_rad, const Eigen::Vector3d& p_tip_in_tool);
 
   /// Tool handle; reported as `Sample::sensor_id`.
   [[nodiscard]] std::uint32_t id() const { return id_; }
@@ -92,7 +91,7 @@ class OpticalTool {
 /// Camera-bar geometry, noise model, timing. Defaults are this simulation's documented
 /// assumptions for a Flashpoint 5000 class system, not manufacturer figures. With them
 /// the tip of the 16-LED stylus facing the bar with all LEDs seen has an RMS 3-D error of
-/// about 0.36 mm at 600 mm depth, 0.66 mm at 1500 mm and 1.3 mm at 2300 mm: the paper's
+/// about 0.36 mm at 600 mm depth, 0.65 mm at 1500 mm and 1.3 mm at 2300 mm: the paper's
 /// 0.3-1.5 mm. Near the volume's far face (or edges) some LEDs drop out and it grows.
 struct OpticalTrackerConfig {
   std::uint32_t device_id = 0;  ///< reported as `Sample::device_id`
@@ -102,9 +101,9 @@ struct OpticalTrackerConfig {
   /// Measurement volume: a frustum with its apex at the bar centre,
   /// min_depth <= z <= max_depth, |x| <= z tan(half_angle_x), |y| <= z tan(half_angle_y).
   double min_depth_mm = 600.0;
-  double max_depth_mm = 2400.0;                     ///< far end of the volume (mm, along opt z)
-  double half_angle_x_rad = deg_to_rad(30.0);       ///< horizontal half-angle of the volume (rad)
-  double half_angle_y_rad = deg_to_rad(25.0);       ///< vertical half-angle of the volume (rad)
+  double max_depth_mm = 2400.0;                ///< far end of the volume (mm, along opt z)
+  double half_angle_x_rad = deg_to_rad(30.0);  ///< horizontal half-angle of the volume (rad)
+  double half_angle_y_rad = deg_to_rad(25.0);  ///< vertical half-angle of the volume (rad)
   /// Angular noise of one camera's bearing to an LED (rad, 1 sigma). Triangulation gives,
   /// at range r from the bar centre: lateral sigma = angular_sigma r, depth sigma (along
   /// the ray from the bar centre) = sqrt(2) angular_sigma r^2 / baseline; each is added

@@ -1,0 +1,16 @@
+# Writes a header that holds every scenario file as a string constant:
+#   cmake -DOUT=<header> -DFILES=<a.toml;b.toml> -P EmbedScenarios.cmake
+set(body "#pragma once\n// Generated from configs/scenarios by cmake/EmbedScenarios.cmake. Do not edit.\n")
+string(APPEND body "#include <array>\n#include <string_view>\nnamespace hybridtrack::sim::detail {\n")
+string(APPEND body "struct EmbeddedScenario { std::string_view name; std::string_view text; };\n")
+set(entries "")
+list(LENGTH FILES count)
+foreach(file IN LISTS FILES)
+  get_filename_component(name "${file}" NAME_WE)
+  file(READ "${file}" text)
+  string(APPEND entries "  EmbeddedScenario{\"${name}\", R\"HTSCENARIO(${text})HTSCENARIO\"},\n")
+endforeach()
+string(APPEND body "inline constexpr std::array<EmbeddedScenario, ${count}> kEmbeddedScenarios{{\n${entries}}};\n")
+string(APPEND body "}  // namespace hybridtrack::sim::detail\n")
+file(WRITE "${OUT}.tmp" "${body}")
+file(COPY_FILE "${OUT}.tmp" "${OUT}" ONLY_IF_DIFFERENT)

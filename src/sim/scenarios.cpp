@@ -1,0 +1,41 @@
+#include "hybridtrack/sim/scenarios.hpp"
+
+#include <algorithm>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "embedded_scenarios.hpp"
+#include "hybridtrack/sim/scene_file.hpp"
+
+namespace hybridtrack::sim {
+
+std::vector<std::string> builtin_scenario_names() {
+  std::vector<std::string> names;
+  for (const auto& s : detail::kEmbeddedScenarios) names.emplace_back(s.name);
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::string_view builtin_scenario_text(std::string_view name) {
+  for (const auto& s : detail::kEmbeddedScenarios) {
+    if (s.name == name) return s.text;
+  }
+  return {};
+}
+
+Result<Scene> load_scenario(std::string_view name_or_path) {
+  if (const std::string_view text = builtin_scenario_text(name_or_path); !text.empty()) {
+    return parse_scene(text, fmt::format("scenario {}", name_or_path));
+  }
+  std::error_code ec;
+  const std::filesystem::path path(name_or_path);
+  if (!std::filesystem::exists(path, ec)) {
+    return fail(ErrorCode::NotFound, fmt::format("'{}' is neither a built-in scenario ({}) nor a scene file",
+                                                 name_or_path, fmt::join(builtin_scenario_names(), ", ")));
+  }
+  return read_scene_file(path);
+}
+
+}  // namespace hybridtrack::sim
