@@ -1,3 +1,8 @@
+# Google Benchmark suites, one executable per module; scripts/bench runs them all.
 add_executable(registration_bench registration_bench.cpp)
 target_link_libraries(registration_bench PRIVATE hybridtrack::registration benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(registration_bench)
+
+add_executable(sim_bench sim_bench.cpp)
+target_link_libraries(sim_bench PRIVATE hybridtrack::sim benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(sim_bench)

@@ -44,6 +44,11 @@ add_dependencies(cli_test hybridtrack)
 
 hybridtrack_test(sim_test
   SOURCES sim/em_field_test.cpp sim/em_solver_test.cpp sim/occluders_test.cpp sim/optical_tracker_test.cpp
-          sim/scene_file_test.cpp sim/trajectory_test.cpp
+          sim/scene_file_test.cpp sim/trajectory_test.cpp sim/world_test.cpp
   DEPS hybridtrack::sim)
 target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Whole-scenario runs: slower (about 20 s each in release), so a target of their own.
+hybridtrack_test(scenario_test
+  SOURCES sim/scenario_ranges_test.cpp
+  DEPS hybridtrack::sim hybridtrack::io)

@@ -250,4 +250,41 @@ TEST_F(Cli, PivotOnRealIgstkAuroraRecording) {
   EXPECT_LT(jr.at("condition_number").get<double>(), 50.0);
 }
 
+TEST_F(Cli, SimulateWritesReproducibleDocumentedFiles) {
+  const CliResult a = run("simulate --scenario or-case --duration 3 --quiet --out " + path("a"));
+  ASSERT_EQ(a.exit_code, 0) << a.output;
+  const CliResult b = run("simulate --scenario or-case --duration 3 --quiet --out " + path("b"));
+  ASSERT_EQ(b.exit_code, 0) << b.output;
+  const CliResult c = run("simulate --scenario or-case --duration 3 --quiet --seed 7 --out " + path("c"));
+  ASSERT_EQ(c.exit_code, 0) << c.output;
+  const auto slurp = [](const std::filesystem::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  for (const char* file : {"em.csv", "optical.csv", "frames.csv", "events.csv"}) {
+    EXPECT_EQ(slurp(dir_ / "a" / file), slurp(dir_ / "b" / file)) << file;
+  }
+  EXPECT_NE(slurp(dir_ / "a" / "em.csv"), slurp(dir_ / "c" / "em.csv"));
+  const std::string em = slurp(dir_ / "a" / "em.csv");
+  EXPECT_EQ(em.substr(0, em.find('\n')),
+            "t,device_t,host_t,sensor,x,y,z,qw,qx,qy,qz,status,error_mm,field_residual,"
+            "true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz");
+  const nlohmann::json j = read_json("a/summary.json");
+  EXPECT_EQ(j.at("scenario").get<std::string>(), "or-case");
+  EXPECT_EQ(j.at("em").at("cycles").get<int>(), 3 * 144);
+  EXPECT_NEAR(j.at("optical").at("rate_hz").get<double>(), 50.0, 1e-9);  // 16 + 4 LEDs at 1 ms
+}
+
+TEST_F(Cli, SimulateBadInputNamesTheProblem) {
+  const CliResult unknown = run("simulate --scenario nowhere --out " + path("x"));
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_NE(unknown.output.find("or-case, paper-lab"), std::string::npos) << unknown.output;
+  write("bad.toml", "name = \"bad\"\nseed = 1\nduration_s = -3\n");
+  const CliResult bad = run("simulate --scenario " + path("bad.toml") + " --out " + path("x"));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.output.find("duration_s"), std::string::npos) << bad.output;
+  const CliResult duration = run("simulate --scenario or-case --duration 0 --out " + path("x"));
+  EXPECT_EQ(duration.exit_code, 2);
+}
+
 }  // namespace
