@@ -169,36 +169,21 @@ Result<void> TrajectoryBuilder::grid_visit(const Pose& T_world_grid, const std::
   if (!tool) return std::unexpected(tool.error().with_context("grid_visit: tool_rotation"));
   const Eigen::Quaterniond q_world_tool = T_world_grid.rotation() * tool->rotation();
 
-  const std::size_t n_nodes = nx * ny * nz;
-  WaypointMotion motion;
-  motion.keys.reserve(1 + 2 * n_nodes);
-  motion.keys.push_back(Keyframe{t_, pose_});
-  std::vector<Dwell> dwells;
-  dwells.reserve(n_nodes);
-  double t = t_;
-  std::size_t node = 0;
+  std::vector<Pose> nodes;
+  nodes.reserve(nx * ny * nz);
   std::size_t row = 0;  // rows along x visited so far: alternate direction each row
   for (std::size_t k = 0; k < nz; ++k) {
     for (std::size_t jj = 0; jj < ny; ++jj, ++row) {
       const std::size_t j = (k % 2 == 0) ? jj : ny - 1 - jj;
-      for (std::size_t ii = 0; ii < nx; ++ii, ++node) {
+      for (std::size_t ii = 0; ii < nx; ++ii) {
         const std::size_t i = (row % 2 == 0) ? ii : nx - 1 - ii;
         const Eigen::Vector3d p_in_grid(static_cast<double>(i) * spacing_mm, static_cast<double>(j) * spacing_mm,
                                         static_cast<double>(k) * spacing_mm);
-        const Pose T_world_node = unwrap(Pose::from_quaternion(q_world_tool, T_world_grid * p_in_grid));
-        const double t_arrive = t + move_s;
-        const double t_leave = t_arrive + dwell_s;
-        motion.keys.push_back(Keyframe{t_arrive, T_world_node});
-        motion.keys.push_back(Keyframe{t_leave, T_world_node});
-        dwells.push_back(Dwell{t_arrive, t_leave, node});
-        t = t_leave;
+        nodes.push_back(unwrap(Pose::from_quaternion(q_world_tool, T_world_grid * p_in_grid)));
       }
     }
   }
-  pose_ = motion.keys.back().pose;
-  trajectory_.segments_.push_back(TrajectorySegment{t_, t, std::move(motion)});
-  trajectory_.dwells_.insert(trajectory_.dwells_.end(), dwells.begin(), dwells.end());
-  t_ = t;
+  append_visits(nodes, move_s, dwell_s);
   return {};
 }
 
@@ -221,12 +206,8 @@ Result<void> TrajectoryBuilder::random_poses(const Pose& center, const Eigen::Ve
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   std::normal_distribution<double> gauss(0.0, 1.0);
   const std::size_t n = static_cast<std::size_t>(count);
-  WaypointMotion motion;
-  motion.keys.reserve(1 + 2 * n);
-  motion.keys.push_back(Keyframe{t_, pose_});
-  std::vector<Dwell> dwells;
-  dwells.reserve(n);
-  double t = t_;
+  std::vector<Pose> poses;
+  poses.reserve(n);
   for (std::size_t m = 0; m < n; ++m) {
     Eigen::Vector3d offset_mm;
     for (int a = 0; a < 3; ++a) offset_mm(a) = (2.0 * unit(rng) - 1.0) * half_extent_mm(a);
@@ -237,20 +218,29 @@ Result<void> TrajectoryBuilder::random_poses(const Pose& center, const Eigen::Ve
     axis.normalize();
     const double angle = unit(rng) * max_angle_rad;
     const Pose R_center_pose = unwrap(Pose::from_rotation_vector(angle * axis, Eigen::Vector3d::Zero()));
-    const Pose T_world_pose =
-        unwrap(Pose::from_quaternion(center.rotation() * R_center_pose.rotation(), center.translation() + offset_mm));
+    poses.push_back(
+        unwrap(Pose::from_quaternion(center.rotation() * R_center_pose.rotation(), center.translation() + offset_mm)));
+  }
+  append_visits(poses, move_s, dwell_s);
+  return {};
+}
+
+void TrajectoryBuilder::append_visits(const std::vector<Pose>& poses, double move_s, double dwell_s) {
+  WaypointMotion motion;
+  motion.keys.reserve(1 + 2 * poses.size());
+  motion.keys.push_back(Keyframe{t_, pose_});
+  double t = t_;
+  for (std::size_t m = 0; m < poses.size(); ++m) {
     const double t_arrive = t + move_s;
     const double t_leave = t_arrive + dwell_s;
-    motion.keys.push_back(Keyframe{t_arrive, T_world_pose});
-    motion.keys.push_back(Keyframe{t_leave, T_world_pose});
-    dwells.push_back(Dwell{t_arrive, t_leave, m});
+    motion.keys.push_back(Keyframe{t_arrive, poses[m]});
+    motion.keys.push_back(Keyframe{t_leave, poses[m]});
+    trajectory_.dwells_.push_back(Dwell{t_arrive, t_leave, m});
     t = t_leave;
   }
   pose_ = motion.keys.back().pose;
   trajectory_.segments_.push_back(TrajectorySegment{t_, t, std::move(motion)});
-  trajectory_.dwells_.insert(trajectory_.dwells_.end(), dwells.begin(), dwells.end());
   t_ = t;
-  return {};
 }
 
 Result<void> TrajectoryBuilder::smooth_random(double duration_s, const Eigen::Vector3d& amplitude_mm,

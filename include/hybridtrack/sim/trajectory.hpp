@@ -117,6 +117,10 @@ class TrajectoryBuilder {
   [[nodiscard]] Trajectory build() const;
 
  private:
+  /// Appends one waypoint segment visiting `poses` in order: a move of `move_s` to each,
+  /// then a dwell of `dwell_s` there (recorded as a `Dwell` numbered by visit order).
+  void append_visits(const std::vector<Pose>& poses, double move_s, double dwell_s);
+
   Trajectory trajectory_;
   Pose pose_;
   double t_;
