@@ -443,9 +443,21 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
     const double return_s = optional_number(segment, "return_s", Domain::Positive).value_or(1.0);
     done = builder.smooth_random(duration_s, amplitude_mm, deg_to_rad(amplitude_deg), min_period_s, max_period_s,
                                  seed(segment, "seed"), return_s);
+  } else if (type == "surface_trace") {
+    check_keys(segment, {"type", "center_mm", "radius_mm", "pole", "cap_angle_deg", "turns", "duration_s", "move_s"});
+    const Eigen::Vector3d center = vec3(segment, "center_mm", Domain::Any);
+    const double radius_mm = number(segment, "radius_mm", Domain::Positive);
+    const Eigen::Vector3d pole = optional_vec3(segment, "pole").value_or(Eigen::Vector3d::UnitZ());
+    const double cap_angle_deg = number(segment, "cap_angle_deg", Domain::Positive);
+    if (cap_angle_deg > 180.0)
+      fail_value(need(segment, "cap_angle_deg"), child(segment.path, "cap_angle_deg"), "<= 180");
+    const double turns = number(segment, "turns", Domain::Positive);
+    const double duration_s = number(segment, "duration_s", Domain::Positive);
+    const double move_s = optional_number(segment, "move_s", Domain::Positive).value_or(1.0);
+    done = builder.surface_trace(center, radius_mm, pole, deg_to_rad(cap_angle_deg), turns, duration_s, move_s);
   } else {
     fail_type(need(segment, "type"), child(segment.path, "type"),
-              "\"hold\", \"move\", \"grid\", \"random_poses\" or \"smooth_random\"");
+              "\"hold\", \"move\", \"grid\", \"random_poses\", \"smooth_random\" or \"surface_trace\"");
   }
   if (!done) {
     fail_at(done.error().code, segment.line, fmt::format("{} ({})", segment.path, type), done.error().message);

@@ -60,6 +60,18 @@ Pose evaluate(const SmoothRandomMotion& m, double t_s) {
   return unwrap(Pose::from_quaternion(m.center.rotation() * R_center_x.rotation(), m.center.translation() + dp_world));
 }
 
+/// Point of a surface trace at `t_s` (clamped to its duration). No allocation.
+Pose evaluate(const SurfaceTraceMotion& m, double t_s) {
+  const double s = std::clamp((t_s - m.t0_s) / m.duration_s, 0.0, 1.0);
+  const Eigen::Vector3d e1 = m.pole.unitOrthogonal();
+  const Eigen::Vector3d e2 = m.pole.cross(e1);
+  const double theta = s * m.cap_angle_rad;
+  const double phi = 2.0 * std::numbers::pi * m.turns * s;
+  const Eigen::Vector3d p = m.center_mm + m.radius_mm * (std::sin(theta) * (std::cos(phi) * e1 + std::sin(phi) * e2) +
+                                                         std::cos(theta) * m.pole);
+  return unwrap(Pose::from_quaternion(m.rotation, p));
+}
+
 Pose evaluate(const Pose& hold, double /*t_s*/) {
   return hold;
 }
@@ -222,6 +234,31 @@ Result<void> TrajectoryBuilder::random_poses(const Pose& center, const Eigen::Ve
         unwrap(Pose::from_quaternion(center.rotation() * R_center_pose.rotation(), center.translation() + offset_mm)));
   }
   append_visits(poses, move_s, dwell_s);
+  return {};
+}
+
+Result<void> TrajectoryBuilder::surface_trace(const Eigen::Vector3d& center_mm, double radius_mm,
+                                              const Eigen::Vector3d& pole, double cap_angle_rad, double turns,
+                                              double duration_s, double move_s) {
+  constexpr std::string_view fn = "surface_trace";
+  if (!center_mm.allFinite()) return fail(ErrorCode::InvalidArgument, fmt::format("{}: center_mm is not finite", fn));
+  if (auto ok = check_positive(fn, "radius_mm", radius_mm); !ok) return ok;
+  if (!pole.allFinite() || pole.norm() < 1e-9) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("{}: pole must be a finite non-zero vector", fn));
+  }
+  if (!(std::isfinite(cap_angle_rad) && cap_angle_rad > 0.0 && cap_angle_rad <= std::numbers::pi)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("{}: cap_angle_rad = {} must be in (0, pi]", fn, cap_angle_rad));
+  }
+  if (auto ok = check_positive(fn, "turns", turns); !ok) return ok;
+  if (auto ok = check_positive(fn, "duration_s", duration_s); !ok) return ok;
+  if (auto ok = check_positive(fn, "move_s", move_s); !ok) return ok;
+  SurfaceTraceMotion trace{center_mm, radius_mm, pole.normalized(), cap_angle_rad, turns, t_ + move_s, duration_s,
+                           pose_.rotation()};
+  if (auto moved = move_to(evaluate(trace, trace.t0_s), move_s); !moved) return moved;
+  const Pose end = evaluate(trace, trace.t0_s + duration_s);
+  trajectory_.segments_.push_back(TrajectorySegment{t_, t_ + duration_s, trace});
+  t_ += duration_s;
+  pose_ = end;
   return {};
 }
 

@@ -779,3 +779,44 @@ TEST(SceneFileErrors, EveryMessageStartsWithTheSourceName) {
 
 }  // namespace
 }  // namespace hybridtrack::sim
+
+namespace hybridtrack::sim {
+namespace {
+
+TEST(SceneFileSurfaceTrace, ParsesIntoASphericalSpiral) {
+  const char* text = R"(name = "trace"
+seed = 3
+duration_s = 30
+[optical]
+pose = { position_mm = [0, 0, 1500], rotation_deg = [180, 0, 0] }
+[em]
+pose = { position_mm = [0, 0, -200], rotation_deg = [180, 0, 0] }
+hemisphere = "upper"
+[[tools]]
+name = "Stylus"
+leds = "stylus16"
+start = { position_mm = [0, 0, 300] }
+[[tools.trajectory]]
+type = "surface_trace"
+center_mm = [0, 0, 100]
+radius_mm = 80
+cap_angle_deg = 70
+turns = 3
+duration_s = 20
+move_s = 2
+)";
+  auto scene = parse_scene(text, "trace.toml");
+  ASSERT_TRUE(scene) << scene.error().message;
+  const Trajectory& t = scene->tools[0].T_world_tool;
+  EXPECT_DOUBLE_EQ(t.end_time_s(), 22.0);
+  for (double s = 2.0; s <= 22.0; s += 0.5) {
+    EXPECT_NEAR((t.pose_at(s).translation() - Eigen::Vector3d(0, 0, 100)).norm(), 80.0, 1e-9) << s;
+  }
+  const std::string bad = std::string(text).replace(std::string(text).find("cap_angle_deg = 70"), 18, "cap_angle_deg = 270");
+  auto rejected = parse_scene(bad, "trace.toml");
+  ASSERT_FALSE(rejected);
+  EXPECT_NE(rejected.error().message.find("cap_angle_deg"), std::string::npos) << rejected.error().message;
+}
+
+}  // namespace
+}  // namespace hybridtrack::sim

@@ -70,6 +70,17 @@ Pose reference_motion(const WaypointMotion& m, double t) {
   return m.keys.back().pose;
 }
 
+Pose reference_motion(const SurfaceTraceMotion& m, double t) {
+  // Spherical coordinates about the pole, written independently of the implementation.
+  const double s = std::min(1.0, std::max(0.0, (t - m.t0_s) / m.duration_s));
+  const Eigen::Vector3d a = m.pole.unitOrthogonal();
+  const Eigen::Vector3d b = m.pole.cross(a);
+  const double polar = s * m.cap_angle_rad;
+  const double azimuth = 2.0 * 3.141592653589793 * m.turns * s;
+  const Eigen::Vector3d dir = std::cos(polar) * m.pole + std::sin(polar) * (std::cos(azimuth) * a + std::sin(azimuth) * b);
+  return *Pose::from_quaternion(m.rotation, m.center_mm + m.radius_mm * dir);
+}
+
 Pose reference_motion(const SmoothRandomMotion& m, double t) {
   Eigen::Matrix<double, 6, 1> off = Eigen::Matrix<double, 6, 1>::Zero();
   for (int d = 0; d < 6; ++d) {
@@ -438,6 +449,44 @@ TEST(Trajectory, DwellsOfAllSegmentsAreInTimeOrder) {
     }
     EXPECT_EQ(d.index, n < 12 ? n : n - 12);  // numbered per segment
   }
+}
+
+}  // namespace
+}  // namespace hybridtrack::sim
+
+namespace hybridtrack::sim {
+namespace {
+
+TEST(SurfaceTrace, StaysOnTheSphereFromPoleToRimAndIsContinuous) {
+  const Pose start = *Pose::from_rotation_vector(Eigen::Vector3d(0.2, 0, 0), Eigen::Vector3d(0, 0, 500));
+  TrajectoryBuilder b(start);
+  const Eigen::Vector3d c(10, -20, 30);
+  ASSERT_TRUE(b.surface_trace(c, 90.0, Eigen::Vector3d(0, 0, 2), deg_to_rad(60.0), 4.0, 20.0, 2.0));
+  const Trajectory t = b.build();
+  EXPECT_DOUBLE_EQ(t.end_time_s(), 22.0);
+  // Arrives at the pole after the move, ends on the rim 60 deg from it.
+  EXPECT_LT((t.pose_at(2.0).translation() - (c + Eigen::Vector3d(0, 0, 90))).norm(), 1e-9);
+  const Eigen::Vector3d rim = t.pose_at(22.0).translation() - c;
+  EXPECT_NEAR(rim.norm(), 90.0, 1e-9);
+  EXPECT_NEAR(std::acos(rim.z() / 90.0), deg_to_rad(60.0), 1e-9);
+  Pose previous = t.pose_at(2.0);
+  for (double s = 2.0; s <= 22.0; s += 0.01) {
+    const Pose p = t.pose_at(s);
+    EXPECT_NEAR((p.translation() - c).norm(), 90.0, 1e-9);
+    EXPECT_LT(translation_distance_mm(p, previous), 2.0);  // no jumps at 10 ms steps
+    EXPECT_LT(rotation_distance_rad(p, start), 1e-12);     // rotation held
+    previous = p;
+  }
+}
+
+TEST(SurfaceTrace, RejectsBadArguments) {
+  TrajectoryBuilder b(Pose{});
+  auto r = b.surface_trace(Eigen::Vector3d::Zero(), -1.0, Eigen::Vector3d::UnitZ(), 0.5, 2.0, 10.0, 1.0);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("radius_mm"), std::string::npos);
+  EXPECT_FALSE(b.surface_trace(Eigen::Vector3d::Zero(), 50.0, Eigen::Vector3d::Zero(), 0.5, 2.0, 10.0, 1.0));
+  EXPECT_FALSE(b.surface_trace(Eigen::Vector3d::Zero(), 50.0, Eigen::Vector3d::UnitZ(), 4.0, 2.0, 10.0, 1.0));
+  EXPECT_DOUBLE_EQ(b.time_s(), 0.0);  // nothing appended
 }
 
 }  // namespace

@@ -43,11 +43,26 @@ struct SmoothRandomMotion {
   std::array<std::array<double, kTerms>, 6> phase{};      ///< rad
 };
 
+/// Surface tracing (digitising a skull or phantom surface): the tool origin follows a
+/// spiral over a spherical cap, from the pole `center + radius * pole` out to the rim at
+/// `cap_angle_rad` from it, in `turns` turns at constant parameter speed, over
+/// [t0_s, t0_s + duration_s]; the tool rotation stays `rotation`.
+struct SurfaceTraceMotion {
+  Eigen::Vector3d center_mm = Eigen::Vector3d::Zero();  ///< sphere centre, world frame
+  double radius_mm = 100.0;
+  Eigen::Vector3d pole = Eigen::Vector3d::UnitZ();      ///< unit axis from the centre to the pole
+  double cap_angle_rad = 0.5;
+  double turns = 3.0;
+  double t0_s = 0.0;
+  double duration_s = 1.0;
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+};
+
 /// One segment of a trajectory, valid on [t_begin_s, t_end_s].
 struct TrajectorySegment {
   double t_begin_s = 0.0;
   double t_end_s = 0.0;
-  std::variant<Pose, WaypointMotion, SmoothRandomMotion> motion;  ///< Pose: a hold
+  std::variant<Pose, WaypointMotion, SmoothRandomMotion, SurfaceTraceMotion> motion;  ///< Pose: a hold
 };
 
 /// An interval during which a trajectory holds still at a calibration point (e.g. the
@@ -108,6 +123,12 @@ class TrajectoryBuilder {
   /// `return_s`).
   Result<void> smooth_random(double duration_s, const Eigen::Vector3d& amplitude_mm, double amplitude_rad,
                              double min_period_s, double max_period_s, std::uint64_t seed, double return_s = 1.0);
+
+  /// Traces a spherical cap (see `SurfaceTraceMotion`): moves to the pole over `move_s`,
+  /// then spirals out to the rim in `duration_s`, keeping the current rotation. `pole` is
+  /// normalised (non-zero); radius > 0, cap angle in (0, pi], turns > 0.
+  Result<void> surface_trace(const Eigen::Vector3d& center_mm, double radius_mm, const Eigen::Vector3d& pole,
+                             double cap_angle_rad, double turns, double duration_s, double move_s);
 
   /// The current pose and time (where the next segment will start).
   [[nodiscard]] const Pose& pose() const { return pose_; }
