@@ -109,7 +109,8 @@ Result<SimulationSummary> write_simulation(SimulatedWorld& world, const Simulati
   };
   if (auto r = open(em_csv, "em.csv",
                     "t,device_t,host_t,sensor,x,y,z,qw,qx,qy,qz,status,error_mm,field_residual,"
-                    "true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz");
+                    "true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz,"
+                    "s00,s01,s02,s10,s11,s12,s20,s21,s22");
       !r)
     return std::unexpected(r.error());
   if (auto r = open(opt_csv, "optical.csv",
@@ -197,7 +198,9 @@ Result<SimulationSummary> write_simulation(SimulatedWorld& world, const Simulati
         append_pose(out, s.pose);
         fmt::format_to(std::back_inserter(out), ",{},{:.4f},{:.6f},", to_string(s.status), s.error_mm, s.device_quality);
         append_pose(out, r.T_em_sensor_true);
-        out.push_back('\n');
+        const Eigen::Matrix3d& S = r.coupling;
+        fmt::format_to(std::back_inserter(out), ",{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g}\n",
+                       S(0, 0), S(0, 1), S(0, 2), S(1, 0), S(1, 1), S(1, 2), S(2, 0), S(2, 1), S(2, 2));
         const std::size_t tool = world.em_sensors()[r.sensor_index].tool_index;
         if (s.status == TrackingStatus::Ok && pairs_wanted(tool)) {
           if (DwellAccumulator* acc = dwell_at(tool, t)) {

@@ -268,7 +268,7 @@ TEST_F(Cli, SimulateWritesReproducibleDocumentedFiles) {
   const std::string em = slurp(dir_ / "a" / "em.csv");
   EXPECT_EQ(em.substr(0, em.find('\n')),
             "t,device_t,host_t,sensor,x,y,z,qw,qx,qy,qz,status,error_mm,field_residual,"
-            "true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz");
+            "true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz,s00,s01,s02,s10,s11,s12,s20,s21,s22");
   const nlohmann::json j = read_json("a/summary.json");
   EXPECT_EQ(j.at("scenario").get<std::string>(), "or-case");
   EXPECT_EQ(j.at("em").at("cycles").get<int>(), 3 * 144);

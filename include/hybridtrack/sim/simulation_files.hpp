@@ -2,7 +2,8 @@
 /// Runs a simulated world for a duration and writes every device's output stream with
 /// timestamps and status, the ground truth beside it, and the calibration pairs of every
 /// dwell, as documented CSV files (docs/simulator.md):
-///   em.csv       one row per EM sensor per cycle: device output and true pose (EM frame)
+///   em.csv       one row per EM sensor per cycle: device output, true pose (EM frame) and
+///                the measured coupling matrix
 ///   optical.csv  one row per optical tool per frame: device output and true pose (opt frame)
 ///   frames.csv   the true T_opt_em at 10 Hz (it changes when the table tilts)
 ///   pairs.csv    per dwell and EM sensor on a tool with LEDs: the averaged EM reading and
