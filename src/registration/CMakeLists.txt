@@ -1,5 +1,7 @@
 hybridtrack_module(registration
   SOURCES
+    hand_eye.cpp
+    offset_search.cpp
     pivot_calibration.cpp
     point_registration.cpp
     robust_registration.cpp

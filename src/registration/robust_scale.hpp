@@ -4,6 +4,8 @@
 // with 3 degrees of freedom: its median is 1.5382 and its 99.9 % quantile 4.0331.
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <cstddef>
 #include <random>
 #include <span>
