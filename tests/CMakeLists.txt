@@ -28,7 +28,14 @@ hybridtrack_test(registration_test
   SOURCES registration/point_registration_test.cpp
           registration/robust_registration_test.cpp
           registration/pivot_calibration_test.cpp
+          registration/hand_eye_test.cpp
+          registration/offset_search_test.cpp
   DEPS hybridtrack::registration)
+
+hybridtrack_test(field_test
+  SOURCES field/grid_lut_test.cpp field/polynomial_model_test.cpp field/rbf_model_test.cpp
+          field/cross_validation_test.cpp
+  DEPS hybridtrack::field)
 
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp

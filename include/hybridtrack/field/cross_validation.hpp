@@ -1,0 +1,99 @@
+#pragma once
+/// k-fold cross-validation of static-distortion models (paper 2.4), plus the checks and
+/// small helpers every fitted model shares: sample validation, the orientation target
+/// r = log(q_ref * q_meas^-1), the bounding volume and the coverage of a volume.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hybridtrack/core/error.hpp"
+#include "hybridtrack/field/field_model.hpp"
+
+namespace hybridtrack::field {
+
+/// A fitted model that can state its fitted parameters in one line ("degree 4, lambda 1e-06").
+/// `cross_validate` copies this into `FitReport::parameters` when the model implements it.
+class DescribesParameters {
+ public:
+  virtual ~DescribesParameters() = default;
+  /// The parameters that were fitted or chosen, human-readable, one line.
+  [[nodiscard]] virtual std::string parameters() const = 0;
+};
+
+/// Checks calibration samples before a fit: at least one sample, as many reference as
+/// measured positions, orientations absent or one measured and one reference per sample,
+/// every position finite and every quaternion finite with |‖q‖ - 1| <= kTextRotationTolerance.
+/// The message names the offending index and value.
+[[nodiscard]] Result<void> check_samples(const FieldSamples& samples);
+
+/// The orientation training target of one sample (EM frame, rad): the rotation vector
+/// r = log(q_reference * q_measured^-1), angle in [0, pi]. Quaternions are normalised first.
+[[nodiscard]] Eigen::Vector3d rotation_offset_rad(const Eigen::Quaterniond& q_reference_em,
+                                                  const Eigen::Quaterniond& q_measured_em);
+
+/// Applies an orientation correction r (rotation vector, EM frame, rad) to a measured sensor
+/// orientation: exp(r) * q_measured (see `FieldModel::rotation_correction`).
+[[nodiscard]] Eigen::Quaterniond corrected_orientation(const Eigen::Vector3d& r_rad,
+                                                       const Eigen::Quaterniond& q_measured_em);
+
+/// The axis-aligned bounding box of `points_em` (mm); an empty span gives a zero box.
+[[nodiscard]] Volume bounding_volume(const std::vector<Eigen::Vector3d>& points_em);
+
+/// Share (0..1) of the cells of a `cells` x `cells` x `cells` subdivision of `volume` that hold
+/// at least one of `points_em`; points outside the volume count for nothing. A zero-width
+/// axis of the volume is treated as one slab of cells.
+[[nodiscard]] double volume_coverage(const std::vector<Eigen::Vector3d>& points_em, const Volume& volume,
+                                     int cells = 5);
+
+/// The fold (0..folds-1) of each of `n` samples: a Fisher-Yates shuffle driven by
+/// std::mt19937_64(seed) (fully specified by the standard, so the folds are the same on every
+/// platform), then position i of the shuffled order goes to fold i % folds. Fold sizes differ
+/// by at most one. Requires folds >= 1.
+[[nodiscard]] std::vector<int> cv_fold_assignment(std::size_t n, int folds, std::uint64_t seed);
+
+/// Fits a model to calibration samples, e.g. `fit_polynomial` with bound options.
+using FieldFitter = std::function<Result<std::unique_ptr<FieldModel>>(const FieldSamples&)>;
+
+/// The value of a figure that was not computed (e.g. rotation errors without orientations).
+inline constexpr double kNotComputed = std::numeric_limits<double>::quiet_NaN();
+
+/// The quality of a fitted field model. Distances are 3-D Euclidean (mm), angles degrees.
+/// A position error is |p_meas + Delta(p_meas) - p_ref|; a rotation error is the angle
+/// between exp(r(p_meas)) * q_meas and q_ref.
+struct FitReport {
+  std::string method;                               ///< FieldModel::method() of the fit on all samples
+  std::size_t samples = 0;                          ///< number of calibration samples
+  double residual_rms_mm = kNotComputed;            ///< on the training samples, fit on all of them
+  double residual_max_mm = kNotComputed;            ///< on the training samples, fit on all of them
+  double cv_rms_mm = kNotComputed;                  ///< held-out error over all folds
+  double cv_max_mm = kNotComputed;                  ///< held-out error over all folds
+  double cv_p95_mm = kNotComputed;                  ///< 95th percentile (nearest rank) of the held-out errors
+  int folds = 0;                                    ///< k of the k-fold cross-validation
+  double rotation_residual_rms_deg = kNotComputed;  ///< training rotation error; NaN without orientations
+  double rotation_cv_rms_deg = kNotComputed;        ///< held-out rotation error; NaN without orientations
+  double coverage = kNotComputed;  ///< share of the cells of a 5x5x5 subdivision of volume() holding a sample
+  std::string parameters;          ///< DescribesParameters::parameters() of the full fit ("degree 4, lambda 1e-06")
+
+  /// True when every error figure and the coverage are finite and a cross-validation with at
+  /// least two folds was run; the rotation figures are either both NaN (no orientations) or
+  /// both finite.
+  [[nodiscard]] bool usable() const;
+};
+
+/// k-fold cross-validation of `fit` on `samples`: the samples are split by
+/// `cv_fold_assignment(n, folds, seed)`, each fold is predicted by a model fitted on the other
+/// k-1 folds, and a final model fitted on all samples gives the training residuals, the
+/// method, the parameters and the volume for the coverage. Fails on invalid samples (see
+/// `check_samples`), folds outside [2, n], an empty `fit`, or when any fit fails (the error
+/// says which fold).
+[[nodiscard]] Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed,
+                                               const FieldFitter& fit);
+
+}  // namespace hybridtrack::field

@@ -1,0 +1,74 @@
+#pragma once
+/// Static EM field-distortion models (paper 2.4). All work in the EM frame, on positions
+/// as the EM device reports them. Following the paper's eq. (2), the training target of a
+/// sample is the offset from the measured position to the reference position mapped back
+/// into the EM frame by the EM-to-optical registration (R, T):
+///     Delta_i = R^T (P_opt,i - T) - P_mag,i,
+/// and a reading is corrected by eq. (3): P'_mag = R (P_mag + Delta(P_mag)) + T.
+/// A model here provides Delta(p) (and, where supported, an orientation correction); the
+/// registration (R, T) lives beside it in the calibration.
+
+#include <cstddef>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "hybridtrack/core/error.hpp"
+
+namespace hybridtrack::field {
+
+/// An axis-aligned box in the EM frame (mm): the volume a model was calibrated for.
+struct Volume {
+  Eigen::Vector3d min_mm = Eigen::Vector3d::Zero();
+  Eigen::Vector3d max_mm = Eigen::Vector3d::Zero();
+
+  /// True when `p_em` lies inside the box grown by `margin_mm` on every side.
+  [[nodiscard]] bool contains(const Eigen::Vector3d& p_em, double margin_mm = 0.0) const {
+    return (p_em.array() >= min_mm.array() - margin_mm).all() && (p_em.array() <= max_mm.array() + margin_mm).all();
+  }
+};
+
+/// Calibration samples in the EM frame: the measured EM positions (and orientations) and
+/// the reference positions (and orientations) of the same points, mapped into the EM frame
+/// by the registration: p_reference = R^T (P_opt - T) (eq. 2). Orientations are optional:
+/// empty, or one per sample.
+struct FieldSamples {
+  std::vector<Eigen::Vector3d> p_measured_em;
+  std::vector<Eigen::Vector3d> p_reference_em;
+  std::vector<Eigen::Quaterniond> q_measured_em;   ///< sensor orientation as measured (R_em_sensor)
+  std::vector<Eigen::Quaterniond> q_reference_em;  ///< true sensor orientation in the EM frame
+
+  [[nodiscard]] std::size_t size() const { return p_measured_em.size(); }
+  [[nodiscard]] bool has_orientation() const { return !q_measured_em.empty(); }
+};
+
+/// A fitted static-distortion model. Immutable; evaluation allocates nothing and is
+/// thread-safe.
+class FieldModel {
+ public:
+  virtual ~FieldModel() = default;
+
+  /// The method name as in files and on the command line: "nearest", "trilinear", "poly", "rbf".
+  [[nodiscard]] virtual std::string_view method() const = 0;
+
+  /// Delta(p): the position offset (EM frame, mm) to add to a measured position `p_em`
+  /// (eq. 3). Defined everywhere; callers check `volume()` first and do not extrapolate.
+  [[nodiscard]] virtual Eigen::Vector3d position_offset(const Eigen::Vector3d& p_em) const = 0;
+
+  /// Whether `rotation_correction` is fitted (false: it returns zero).
+  [[nodiscard]] virtual bool corrects_orientation() const = 0;
+
+  /// The orientation correction at `p_em` as a rotation vector r (EM frame, rad): the
+  /// corrected sensor orientation is exp(r) * R_measured.
+  [[nodiscard]] virtual Eigen::Vector3d rotation_correction(const Eigen::Vector3d& p_em) const = 0;
+
+  /// The volume it was calibrated for (EM frame, mm).
+  [[nodiscard]] virtual const Volume& volume() const = 0;
+};
+
+}  // namespace hybridtrack::field

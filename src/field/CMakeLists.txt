@@ -1,0 +1,9 @@
+hybridtrack_module(field
+  SOURCES
+    cross_validation.cpp
+    grid_lut.cpp
+    polynomial_model.cpp
+    rbf_model.cpp
+  DEPS
+    hybridtrack::core
+    hybridtrack::registration)
