@@ -10,49 +10,25 @@
 #include <random>
 
 #include "hybridtrack/core/pose.hpp"
+#include "synthetic_fields.hpp"
 #include "hybridtrack/field/polynomial_model.hpp"
 #include "hybridtrack/field/rbf_model.hpp"
 
 namespace hybridtrack::field {
 namespace {
 
-using Field = std::function<Eigen::Vector3d(const Eigen::Vector3d&)>;
-
-const Eigen::Vector3d kLow(-100.0, -100.0, -250.0);  // mm
-const Eigen::Vector3d kHigh(100.0, 100.0, -50.0);    // mm
-
-Eigen::Vector3d random_point(std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  return kLow + (kHigh - kLow).cwiseProduct(Eigen::Vector3d(u(rng), u(rng), u(rng)));
-}
-
-/// An induced-dipole-like disturbance (1/r^3 shape) from below the volume, up to ~5 mm.
-Eigen::Vector3d dipole_field(const Eigen::Vector3d& p) {
-  const Eigen::Vector3d source(30.0, -20.0, -450.0);
-  const Eigen::Vector3d moment(0.3, -0.2, 1.0);
-  const Eigen::Vector3d d = p - source;
-  const double r = d.norm();
-  const Eigen::Vector3d rhat = d / r;
-  return 2.0e7 * (3.0 * moment.dot(rhat) * rhat - moment) / (r * r * r);
-}
+using testing::dipole_field;
+using testing::Field;
+using testing::kHigh;
+using testing::kLow;
+using testing::make_samples;
+using testing::random_point;
 
 /// A rotation offset field (rad), up to a few degrees.
 Eigen::Vector3d omega_field(const Eigen::Vector3d& p) {
   const double x = p.x() / 100.0;
   const double z = (p.z() + 150.0) / 100.0;
   return Eigen::Vector3d(0.03 + 0.02 * x * z, -0.04 * z * z, 0.05 * x);
-}
-
-FieldSamples make_samples(std::mt19937_64& rng, std::size_t n, const Field& field, double sigma_mm) {
-  std::normal_distribution<double> noise(0.0, 1.0);
-  FieldSamples s;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d p = random_point(rng);
-    const Eigen::Vector3d e(noise(rng), noise(rng), noise(rng));
-    s.p_measured_em.push_back(p);
-    s.p_reference_em.push_back(p + field(p) + sigma_mm * e);
-  }
-  return s;
 }
 
 /// Adds orientations with q_ref = exp(omega(p)) * q_meas, the reference noisy by `sigma_deg` per axis.

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "synthetic_fields.hpp"
+
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -10,16 +12,12 @@
 namespace hybridtrack::field {
 namespace {
 
-using Field = std::function<Eigen::Vector3d(const Eigen::Vector3d&)>;
-
-// A calibration volume below-centre of an emitter: x, y in [-100, 100], z in [-250, -50] (mm).
-const Eigen::Vector3d kLow(-100.0, -100.0, -250.0);
-const Eigen::Vector3d kHigh(100.0, 100.0, -50.0);
-
-Eigen::Vector3d random_point(std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  return kLow + (kHigh - kLow).cwiseProduct(Eigen::Vector3d(u(rng), u(rng), u(rng)));
-}
+using testing::dipole_field;
+using testing::Field;
+using testing::kHigh;
+using testing::kLow;
+using testing::make_samples;
+using testing::random_point;
 
 /// A cubic distortion in mm coordinates (not centred on the volume, so every Chebyshev
 /// coefficient is exercised), a few mm in size.
@@ -30,19 +28,6 @@ Eigen::Vector3d cubic_field(const Eigen::Vector3d& p) {
   return Eigen::Vector3d(1.5 + 0.8 * x - 0.6 * y * z + 0.9 * x * x * x - 0.4 * x * y * z,
                          -0.7 + 1.1 * y * y - 0.5 * x * z * z + 0.3 * z,
                          2.0 - 1.2 * z * z * z + 0.6 * x * y + 0.2 * y * y * z);
-}
-
-/// Samples with p_reference = p_measured + field(p_measured) + isotropic noise.
-FieldSamples make_samples(std::mt19937_64& rng, std::size_t n, const Field& field, double sigma_mm) {
-  std::normal_distribution<double> noise(0.0, 1.0);
-  FieldSamples s;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d p = random_point(rng);
-    const Eigen::Vector3d e(noise(rng), noise(rng), noise(rng));
-    s.p_measured_em.push_back(p);
-    s.p_reference_em.push_back(p + field(p) + sigma_mm * e);
-  }
-  return s;
 }
 
 double max_error(const FieldModel& model, const Field& field, std::mt19937_64& rng, int queries) {
