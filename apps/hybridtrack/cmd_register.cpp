@@ -1,5 +1,4 @@
 // `hybridtrack register`: paired-point rigid registration from a CSV of point pairs.
-#include <algorithm>
 #include <cstdint>
 #include <string>
 
@@ -75,9 +74,10 @@ int run_register(const RegisterArgs& args) {
   }
   double max_residual = 0.0;
   std::size_t max_index = 0;
+  std::vector<bool> is_rejected(residuals.size(), false);
+  for (const std::size_t i : rejected) is_rejected[i] = true;
   for (std::size_t i = 0; i < residuals.size(); ++i) {
-    const bool kept = std::find(rejected.begin(), rejected.end(), i) == rejected.end();
-    if (kept && residuals[i] > max_residual) {
+    if (!is_rejected[i] && residuals[i] > max_residual) {
       max_residual = residuals[i];
       max_index = i;
     }

@@ -89,13 +89,18 @@ Result<SimulatedWorld> SimulatedWorld::create(Scene scene) {
 }
 
 Pose SimulatedWorld::T_em_sensor(std::size_t sensor, double t_s) const {
-  const EmSensorRef& ref = sensors_[sensor];
-  const ToolSpec& tool = scene_.tools[ref.tool_index];
-  return T_world_em(t_s).inverse() * tool.T_world_tool.pose_at(t_s) * tool.em_sensors[ref.sensor_in_tool].T_tool_sensor;
+  return sensor_pose(sensor, T_world_em(t_s).inverse(), t_s);
 }
 
-void SimulatedWorld::update_environment(double t_s) {
-  const Pose T_em_world = T_world_em(t_s).inverse();
+Pose SimulatedWorld::sensor_pose(std::size_t sensor, const Pose& T_em_world, double t_s) const {
+  const EmSensorRef& ref = sensors_[sensor];
+  const ToolSpec& tool = scene_.tools[ref.tool_index];
+  return T_em_world * tool.T_world_tool.pose_at(t_s) * tool.em_sensors[ref.sensor_in_tool].T_tool_sensor;
+}
+
+void SimulatedWorld::update_environment(double t_s) { update_environment(t_s, T_world_em(t_s).inverse()); }
+
+void SimulatedWorld::update_environment(double t_s, const Pose& T_em_world) {
   std::size_t sphere_i = 0, rod_i = 0;
   for (const DistorterSpec& d : scene_.distorters) {
     place(d.shape, T_em_world * d.T_world_distorter.pose_at(t_s), environment_, sphere_i, rod_i);
@@ -104,14 +109,15 @@ void SimulatedWorld::update_environment(double t_s) {
 }
 
 void SimulatedWorld::em_cycle(double t_s, std::vector<EmReading>& out) {
-  update_environment(t_s);
+  const Pose T_em_world = T_world_em(t_s).inverse();
+  update_environment(t_s, T_em_world);
   out.resize(sensors_.size());
   const Timestamps time{t_s + scene_.em.clock_offset_s, t_s + scene_.em.latency_s};
   for (std::size_t i = 0; i < sensors_.size(); ++i) {
     EmReading& r = out[i];
     r.t_true_s = t_s;
     r.sensor_index = i;
-    r.T_em_sensor_true = T_em_sensor(i, t_s);
+    r.T_em_sensor_true = sensor_pose(i, T_em_world, t_s);
     r.coupling = subtract_background(measure_raw_cycle(emitter_, environment_, r.T_em_sensor_true));
     add_field_noise(r.coupling, field_sigma_fu_, em_rng_);
 

@@ -89,6 +89,10 @@ class SimulatedWorld {
 
  private:
   SimulatedWorld(Scene scene, OpticalTracker optical);
+  /// T_em_sensor at `t_s` given the emitter pose at that time (computed once per cycle).
+  [[nodiscard]] Pose sensor_pose(std::size_t sensor, const Pose& T_em_world, double t_s) const;
+  /// `update_environment` given the emitter pose at `t_s`.
+  void update_environment(double t_s, const Pose& T_em_world);
 
   Scene scene_;
   OpticalTracker optical_;
