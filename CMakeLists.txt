@@ -23,8 +23,8 @@ include(cmake/HybridtrackTarget.cmake)
 
 add_subdirectory(src/core)
 add_subdirectory(src/registration)
-add_subdirectory(src/field)
 add_subdirectory(src/io)
+add_subdirectory(src/field)
 add_subdirectory(src/sim)
 add_subdirectory(apps/hybridtrack)
 

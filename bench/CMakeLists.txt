@@ -6,3 +6,7 @@ hybridtrack_set_warnings(registration_bench)
 add_executable(sim_bench sim_bench.cpp)
 target_link_libraries(sim_bench PRIVATE hybridtrack::sim benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(sim_bench)
+
+add_executable(field_bench field_bench.cpp)
+target_link_libraries(field_bench PRIVATE hybridtrack::field benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(field_bench)

@@ -43,7 +43,7 @@ hybridtrack_test(io_test
   DEPS hybridtrack::io)
 
 hybridtrack_test(cli_test
-  SOURCES integration/cli_test.cpp
+  SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp
   DEPS hybridtrack::io nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
 add_dependencies(cli_test hybridtrack)

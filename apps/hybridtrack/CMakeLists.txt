@@ -1,4 +1,8 @@
 add_executable(hybridtrack
+  cmd_calibrate.cpp
+  cmd_correct.cpp
+  cmd_evaluate.cpp
+  cmd_handeye.cpp
   cmd_pivot.cpp
   cmd_register.cpp
   cmd_run.cpp
@@ -10,6 +14,7 @@ add_executable(hybridtrack::app ALIAS hybridtrack)
 target_link_libraries(hybridtrack PRIVATE
   hybridtrack::core
   hybridtrack::registration
+  hybridtrack::field
   hybridtrack::io
   hybridtrack::sim
   CLI11::CLI11

@@ -13,6 +13,10 @@ int main(int argc, char** argv) {
   hybridtrack::app::add_register_command(app, exit_code);
   hybridtrack::app::add_pivot_command(app, exit_code);
   hybridtrack::app::add_simulate_command(app, exit_code);
+  hybridtrack::app::add_calibrate_command(app, exit_code);
+  hybridtrack::app::add_correct_command(app, exit_code);
+  hybridtrack::app::add_evaluate_command(app, exit_code);
+  hybridtrack::app::add_handeye_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -3,6 +3,7 @@ hybridtrack_module(core
     error.cpp
     pose.cpp
     sample.cpp
+    statistics.cpp
     tracking_status.cpp
   DEPS
     Eigen3::Eigen

@@ -1,9 +1,17 @@
+find_package(ZLIB REQUIRED)  # crc32 of calibration files
+
 hybridtrack_module(field
   SOURCES
+    calibration_file.cpp
     cross_validation.cpp
+    em_corrector.cpp
     grid_lut.cpp
+    model_json.cpp
     polynomial_model.cpp
     rbf_model.cpp
   DEPS
     hybridtrack::core
-    hybridtrack::registration)
+    hybridtrack::registration
+    hybridtrack::io
+    nlohmann_json::nlohmann_json)
+target_link_libraries(hybridtrack_field PRIVATE ZLIB::ZLIB)

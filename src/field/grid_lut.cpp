@@ -22,6 +22,7 @@ struct GridLut::Data {
   std::vector<Eigen::Vector3d> rotation_correction_em_rad;
   Volume volume;
   double max_placement_mm = 0.0;
+  std::size_t filled_node_count = 0;
 };
 
 namespace {
@@ -95,6 +96,50 @@ Eigen::Vector3d trilinear_value(const GridLut::Data& d, const std::vector<Eigen:
   return out;
 }
 
+/// Fills the nodes not `known` in rounds: each gets the mean of its known 6-neighbours
+/// (Delta, rotation correction) and its lattice position as P_mag; nodes filled in a round
+/// count as known from the next round on. Needs at least one known node.
+void fill_missing(const GridCounts& n, double spacing, const Eigen::Vector3d& origin, std::vector<bool>& known,
+                  std::vector<Eigen::Vector3d>& p_mag, std::vector<Eigen::Vector3d>& delta,
+                  std::vector<Eigen::Vector3d>& rotation) {
+  std::vector<std::size_t> round;
+  for (;;) {
+    round.clear();
+    for (std::size_t k = 0; k < n[2]; ++k) {
+      for (std::size_t j = 0; j < n[1]; ++j) {
+        for (std::size_t i = 0; i < n[0]; ++i) {
+          const std::size_t l = linear_index(n, i, j, k);
+          if (known[l]) continue;
+          Eigen::Vector3d sum_delta = Eigen::Vector3d::Zero();
+          Eigen::Vector3d sum_rotation = Eigen::Vector3d::Zero();
+          int count = 0;
+          const auto visit = [&](std::size_t ii, std::size_t jj, std::size_t kk) {
+            const std::size_t m = linear_index(n, ii, jj, kk);
+            if (!known[m]) return;
+            sum_delta += delta[m];
+            if (!rotation.empty()) sum_rotation += rotation[m];
+            ++count;
+          };
+          if (i > 0) visit(i - 1, j, k);
+          if (i + 1 < n[0]) visit(i + 1, j, k);
+          if (j > 0) visit(i, j - 1, k);
+          if (j + 1 < n[1]) visit(i, j + 1, k);
+          if (k > 0) visit(i, j, k - 1);
+          if (k + 1 < n[2]) visit(i, j, k + 1);
+          if (count == 0) continue;
+          delta[l] = sum_delta / count;
+          if (!rotation.empty()) rotation[l] = sum_rotation / count;
+          p_mag[l] = origin + spacing * Eigen::Vector3d(static_cast<double>(i), static_cast<double>(j),
+                                                        static_cast<double>(k));
+          round.push_back(l);
+        }
+      }
+    }
+    if (round.empty()) return;
+    for (std::size_t l : round) known[l] = true;
+  }
+}
+
 Eigen::Vector3d nan_vector() {
   return Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
 }
@@ -106,7 +151,8 @@ Eigen::Vector3d nan_vector() {
 
 Result<GridLut> GridLut::from_nodes(const Eigen::Vector3d& origin_em_mm, double spacing_mm, const GridCounts& counts,
                                     std::vector<Eigen::Vector3d> p_mag_em_mm, std::vector<Eigen::Vector3d> delta_em_mm,
-                                    std::vector<Eigen::Vector3d> rotation_correction_em_rad) {
+                                    std::vector<Eigen::Vector3d> rotation_correction_em_rad,
+                                    std::size_t filled_node_count) {
   if (!origin_em_mm.allFinite()) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("grid origin {} has a NaN or Inf entry", fmt_vec(origin_em_mm)));
@@ -148,7 +194,13 @@ Result<GridLut> GridLut::from_nodes(const Eigen::Vector3d& origin_em_mm, double 
     return std::unexpected(r.error());
   }
 
+  if (filled_node_count >= n) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("{} of the {} grid nodes are marked filled (at least one must be measured)",
+                            filled_node_count, n));
+  }
   auto d = std::make_shared<Data>();
+  d->filled_node_count = filled_node_count;
   d->origin_em_mm = origin_em_mm;
   d->spacing_mm = spacing_mm;
   d->inv_spacing = 1.0 / spacing_mm;
@@ -210,6 +262,9 @@ bool GridLut::corrects_orientation() const {
 }
 const Volume& GridLut::volume() const {
   return data_->volume;
+}
+std::size_t GridLut::filled_node_count() const {
+  return data_->filled_node_count;
 }
 double GridLut::max_placement_mm() const {
   return data_->max_placement_mm;
@@ -333,7 +388,7 @@ Result<GridLut> fit_grid_lut(const FieldSamples& samples, const GridLutOptions& 
                               fmt_node(ijk[s]), fmt_vec(origin + spacing * index_vector(ijk[s]))));
     }
   }
-  if (n != box) {
+  if (n != box && !options.fill_missing_nodes) {
     // No duplicates and all indices inside the box, so n < box: the first gap is a missing node.
     std::size_t first_gap = 0;
     while (first_gap < n && order[first_gap].first == first_gap) ++first_gap;
@@ -344,10 +399,12 @@ Result<GridLut> fit_grid_lut(const FieldSamples& samples, const GridLutOptions& 
                             counts[1], counts[2], box));
   }
 
-  std::vector<Eigen::Vector3d> p_mag(n);
-  std::vector<Eigen::Vector3d> delta(n);
-  std::vector<Eigen::Vector3d> rotation(with_orientation ? n : 0);
+  std::vector<Eigen::Vector3d> p_mag(box);
+  std::vector<Eigen::Vector3d> delta(box);
+  std::vector<Eigen::Vector3d> rotation(with_orientation ? box : 0);
+  std::vector<bool> known(box, false);
   for (const auto& [node, s] : order) {
+    known[node] = true;
     p_mag[node] = samples.p_measured_em[s];
     delta[node] = samples.p_reference_em[s] - samples.p_measured_em[s];  // eq. (2)
     if (with_orientation) {
@@ -356,7 +413,9 @@ Result<GridLut> fit_grid_lut(const FieldSamples& samples, const GridLutOptions& 
       rotation[node] = rotation_vector(q_ref * q_meas.conjugate());
     }
   }
-  return GridLut::from_nodes(origin, spacing, counts, std::move(p_mag), std::move(delta), std::move(rotation));
+  fill_missing(counts, spacing, origin, known, p_mag, delta, rotation);
+  return GridLut::from_nodes(origin, spacing, counts, std::move(p_mag), std::move(delta), std::move(rotation),
+                             box - n);
 }
 
 // ---------------------------------------------------------------------------------------

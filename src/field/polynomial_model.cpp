@@ -186,6 +186,51 @@ Result<std::unique_ptr<PolynomialModel>> PolynomialModel::fit(const FieldSamples
   return model;
 }
 
+Result<std::unique_ptr<PolynomialModel>> PolynomialModel::from_parameters(
+    int degree, double lambda, const Volume& volume, Eigen::Matrix<double, 3, Eigen::Dynamic> position_coefficients,
+    Eigen::Matrix<double, 3, Eigen::Dynamic> rotation_coefficients) {
+  if (degree < 0 || degree > kMaxPolynomialDegree) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial degree {} is outside 0 .. {}", degree, kMaxPolynomialDegree));
+  }
+  if (!std::isfinite(lambda) || lambda < 0.0) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("polynomial lambda {} is not a number >= 0", lambda));
+  }
+  const Eigen::Vector3d extent = volume.max_mm - volume.min_mm;
+  if (!volume.min_mm.allFinite() || !volume.max_mm.allFinite() || !(extent.array() > 0.0).all()) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial volume [{}, {}, {}] .. [{}, {}, {}] mm has no extent along some axis",
+                            volume.min_mm.x(), volume.min_mm.y(), volume.min_mm.z(), volume.max_mm.x(),
+                            volume.max_mm.y(), volume.max_mm.z()));
+  }
+  const auto basis = static_cast<Eigen::Index>(polynomial_basis_count(degree));
+  if (position_coefficients.cols() != basis) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial degree {} needs {} position coefficients per axis, got {}", degree, basis,
+                            position_coefficients.cols()));
+  }
+  if (rotation_coefficients.cols() != 0 && rotation_coefficients.cols() != basis) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial degree {} needs 0 or {} rotation coefficients per axis, got {}", degree,
+                            basis, rotation_coefficients.cols()));
+  }
+  if (!position_coefficients.allFinite() || !rotation_coefficients.allFinite()) {
+    return fail(ErrorCode::InvalidArgument, "polynomial coefficients contain NaN or Inf");
+  }
+  std::unique_ptr<PolynomialModel> model(new PolynomialModel());
+  model->degree_ = degree;
+  model->lambda_ = lambda;
+  model->corrects_orientation_ = rotation_coefficients.cols() != 0;
+  model->volume_ = volume;
+  model->centre_mm_ = 0.5 * (volume.min_mm + volume.max_mm);
+  model->inverse_half_extent_per_mm_ = (0.5 * extent).cwiseInverse();
+  model->position_coefficients_ = std::move(position_coefficients);
+  model->rotation_coefficients_ = model->corrects_orientation_
+                                      ? std::move(rotation_coefficients)
+                                      : Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, basis);
+  return model;
+}
+
 Eigen::Vector3d PolynomialModel::evaluate(const Eigen::Matrix<double, 3, Eigen::Dynamic>& coefficients,
                                           const Eigen::Vector3d& p_em) const {
   const Eigen::Vector3d u = (p_em - centre_mm_).cwiseProduct(inverse_half_extent_per_mm_);

@@ -188,6 +188,56 @@ Result<std::unique_ptr<RbfModel>> RbfModel::fit(const FieldSamples& samples, con
   return model;
 }
 
+Result<std::unique_ptr<RbfModel>> RbfModel::from_parameters(
+    double smoothing, std::size_t samples_given, const Volume& volume,
+    Eigen::Matrix<double, 3, Eigen::Dynamic> centres_normalised, Eigen::Matrix<double, 3, Eigen::Dynamic> position_weights,
+    const Eigen::Matrix<double, 3, 4>& position_tail, Eigen::Matrix<double, 3, Eigen::Dynamic> rotation_weights,
+    const Eigen::Matrix<double, 3, 4>& rotation_tail) {
+  if (!std::isfinite(smoothing) || smoothing < 0.0) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("rbf smoothing {} is not a number >= 0", smoothing));
+  }
+  const Eigen::Index m = centres_normalised.cols();
+  if (m < 4) return fail(ErrorCode::InvalidArgument, fmt::format("rbf has {} centres (needs at least 4)", m));
+  if (samples_given < static_cast<std::size_t>(m)) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("rbf has {} centres but was given only {} samples", m, samples_given));
+  }
+  if (position_weights.cols() != m || (rotation_weights.cols() != 0 && rotation_weights.cols() != m)) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("rbf with {} centres has {} position and {} rotation weights (need {}, and {} or 0)", m,
+                            position_weights.cols(), rotation_weights.cols(), m, m));
+  }
+  if (!centres_normalised.allFinite() || !position_weights.allFinite() || !rotation_weights.allFinite() ||
+      !position_tail.allFinite() || !rotation_tail.allFinite()) {
+    return fail(ErrorCode::InvalidArgument, "rbf centres, weights or tails contain NaN or Inf");
+  }
+  const Eigen::Vector3d extent = volume.max_mm - volume.min_mm;
+  const double half_scale = 0.5 * extent.maxCoeff();
+  if (!volume.min_mm.allFinite() || !volume.max_mm.allFinite() || !(half_scale > 0.0) || extent.minCoeff() < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("rbf volume [{}, {}, {}] .. [{}, {}, {}] mm is empty or inverted", volume.min_mm.x(),
+                            volume.min_mm.y(), volume.min_mm.z(), volume.max_mm.x(), volume.max_mm.y(),
+                            volume.max_mm.z()));
+  }
+  std::unique_ptr<RbfModel> model(new RbfModel());
+  model->corrects_orientation_ = rotation_weights.cols() != 0;
+  model->smoothing_ = smoothing;
+  model->samples_given_ = samples_given;
+  model->volume_ = volume;
+  model->centre_mm_ = 0.5 * (volume.min_mm + volume.max_mm);
+  model->inverse_scale_per_mm_ = 1.0 / half_scale;
+  model->centres_ = std::move(centres_normalised);
+  model->position_weights_ = std::move(position_weights);
+  model->position_tail_ = position_tail;
+  if (model->corrects_orientation_) {
+    model->rotation_weights_ = std::move(rotation_weights);
+    model->rotation_tail_ = rotation_tail;
+  } else {
+    model->rotation_weights_ = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, m);
+  }
+  return model;
+}
+
 Eigen::Vector3d RbfModel::evaluate(const Eigen::Matrix<double, 3, Eigen::Dynamic>& weights,
                                    const Eigen::Matrix<double, 3, 4>& tail, const Eigen::Vector3d& p_em) const {
   const Eigen::Vector3d u = (p_em - centre_mm_) * inverse_scale_per_mm_;

@@ -1,5 +1,6 @@
 hybridtrack_module(io
   SOURCES
+    calibration_csv.cpp
     csv_table.cpp
     text_file.cpp
     plus_sequence.cpp

@@ -33,6 +33,11 @@ struct GridLutOptions {
   /// Largest accepted distance (mm) of a measured sample position from its lattice node;
   /// a sample farther away is refused. 0: spacing / 4. The paper places within +-1.5 mm.
   double max_node_distance_mm = 0.0;
+  /// Fill nodes of the index box that have no sample instead of failing: in rounds, each
+  /// empty node with a filled 6-neighbour gets the mean Delta (and rotation correction) of
+  /// its filled 6-neighbours and its lattice position as P_mag. Cross-validation uses it
+  /// (a held-out node is a hole); `GridLut::filled_node_count()` says how many were filled.
+  bool fill_missing_nodes = false;
 };
 
 /// Node counts along the EM x, y and z axes (i, j, k).
@@ -47,13 +52,15 @@ class GridLut {
   /// Builds a table from its node arrays, in i-fastest order (see the file comment):
   /// lattice origin (EM frame, mm), pitch (mm), node counts, the measured position P_mag
   /// of each node (EM, mm), its offset Delta (EM, mm, eq. 2) and its rotation correction
-  /// (EM, rotation vector, rad; empty when orientation is not corrected). Fails on NaN/Inf,
+  /// (EM, rotation vector, rad; empty when orientation is not corrected), and how many of
+  /// the nodes were filled from neighbours rather than measured. Fails on NaN/Inf,
   /// a pitch <= 0, fewer than 2 nodes along an axis, or arrays whose sizes differ from
   /// n_i * n_j * n_k.
   [[nodiscard]] static Result<GridLut> from_nodes(const Eigen::Vector3d& origin_em_mm, double spacing_mm,
                                                   const GridCounts& counts, std::vector<Eigen::Vector3d> p_mag_em_mm,
                                                   std::vector<Eigen::Vector3d> delta_em_mm,
-                                                  std::vector<Eigen::Vector3d> rotation_correction_em_rad);
+                                                  std::vector<Eigen::Vector3d> rotation_correction_em_rad,
+                                                  std::size_t filled_node_count = 0);
 
   /// Lattice position of node (0, 0, 0) (EM frame, mm).
   [[nodiscard]] const Eigen::Vector3d& origin_em_mm() const;
@@ -75,6 +82,8 @@ class GridLut {
   /// Rotation correction r_ijk = log(q_reference * q_measured^-1) of every node (EM frame,
   /// rotation vector, rad), i-fastest; empty when orientation is not corrected.
   [[nodiscard]] std::span<const Eigen::Vector3d> rotation_correction_em_rad() const;
+  /// Nodes filled from their neighbours (see `GridLutOptions::fill_missing_nodes`), not measured.
+  [[nodiscard]] std::size_t filled_node_count() const;
   /// Whether the nodes carry rotation corrections.
   [[nodiscard]] bool corrects_orientation() const;
 
@@ -109,8 +118,8 @@ class GridLut {
 /// p_reference - p_measured (eq. 2, p_reference = R^T (P_opt - T)) and, with orientations,
 /// r = log(q_reference * q_measured^-1). Fails, naming the value, on: no samples, arrays of
 /// different sizes, NaN/Inf, a non-unit quaternion, bad options, fewer than 2 nodes along an
-/// axis, a sample farther than the limit from its node, two samples on one node, or a node
-/// of the bounding index box without a sample.
+/// axis, a sample farther than the limit from its node, two samples on one node, or (unless
+/// `fill_missing_nodes`) a node of the bounding index box without a sample.
 [[nodiscard]] Result<GridLut> fit_grid_lut(const FieldSamples& samples, const GridLutOptions& options = {});
 
 /// The paper's plain lookup ("nearest"): Delta and rotation correction of the node whose

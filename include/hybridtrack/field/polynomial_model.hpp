@@ -64,6 +64,17 @@ class PolynomialModel final : public FieldModel, public DescribesParameters {
   [[nodiscard]] static Result<std::unique_ptr<PolynomialModel>> fit(const FieldSamples& samples,
                                                                     const PolynomialOptions& options = {});
 
+  /// Rebuilds a fitted model from its stored parameters (model files): total degree, ridge
+  /// weight, the volume (its box defines the [-1, 1]^3 mapping), the position coefficients
+  /// (mm, 3 x polynomial_basis_count(degree)) and the rotation coefficients (rad, same shape,
+  /// or 0 columns when orientation is not corrected). Basis order as `fit` uses it: the
+  /// column of T_a(x) T_b(y) T_c(z) comes in the nested loops a = 0..d, b = 0..d-a,
+  /// c = 0..d-a-b (c fastest). Fails, naming the
+  /// value, on a degree out of range, a volume without extent, wrong shapes or NaN/Inf.
+  [[nodiscard]] static Result<std::unique_ptr<PolynomialModel>> from_parameters(
+      int degree, double lambda, const Volume& volume, Eigen::Matrix<double, 3, Eigen::Dynamic> position_coefficients,
+      Eigen::Matrix<double, 3, Eigen::Dynamic> rotation_coefficients);
+
   /// "poly".
   [[nodiscard]] std::string_view method() const override { return "poly"; }
   /// Delta(p) (EM frame, mm) at a measured position `p_em` (mm).
@@ -83,6 +94,14 @@ class PolynomialModel final : public FieldModel, public DescribesParameters {
   [[nodiscard]] double lambda() const { return lambda_; }
   /// Number of basis functions per output component.
   [[nodiscard]] std::size_t basis_size() const { return polynomial_basis_count(degree_); }
+  /// Position coefficients (mm), one column per basis function.
+  [[nodiscard]] const Eigen::Matrix<double, 3, Eigen::Dynamic>& position_coefficients() const {
+    return position_coefficients_;
+  }
+  /// Rotation coefficients (rad), one column per basis function; zeros without orientations.
+  [[nodiscard]] const Eigen::Matrix<double, 3, Eigen::Dynamic>& rotation_coefficients() const {
+    return rotation_coefficients_;
+  }
   /// CV RMS position error (mm) of degree 1, 2, ... as tried by the degree selection; empty
   /// when the degree was given.
   [[nodiscard]] const std::vector<double>& degree_cv_rms_mm() const { return degree_cv_rms_mm_; }

@@ -51,6 +51,18 @@ class RbfModel final : public FieldModel, public DescribesParameters {
   [[nodiscard]] static Result<std::unique_ptr<RbfModel>> fit(const FieldSamples& samples,
                                                              const RbfOptions& options = {});
 
+  /// Rebuilds a fitted model from its stored parameters (model files): the smoothing and the
+  /// number of samples the fit was given (both descriptive), the volume (its box defines the
+  /// normalisation), the centres in normalised coordinates (3 x M, M >= 4), the position
+  /// weights (mm, 3 x M) and tail [a_0 a] (mm, 3 x 4), and the rotation weights (rad, 3 x M,
+  /// or 0 columns when orientation is not corrected) and tail. Fails, naming the value, on
+  /// wrong shapes, a volume without extent, or NaN/Inf.
+  [[nodiscard]] static Result<std::unique_ptr<RbfModel>> from_parameters(
+      double smoothing, std::size_t samples_given, const Volume& volume,
+      Eigen::Matrix<double, 3, Eigen::Dynamic> centres_normalised,
+      Eigen::Matrix<double, 3, Eigen::Dynamic> position_weights, const Eigen::Matrix<double, 3, 4>& position_tail,
+      Eigen::Matrix<double, 3, Eigen::Dynamic> rotation_weights, const Eigen::Matrix<double, 3, 4>& rotation_tail);
+
   /// "rbf".
   [[nodiscard]] std::string_view method() const override { return "rbf"; }
   /// Delta(p) (EM frame, mm) at a measured position `p_em` (mm).
@@ -70,6 +82,16 @@ class RbfModel final : public FieldModel, public DescribesParameters {
   [[nodiscard]] std::size_t samples_given() const { return samples_given_; }
   /// The smoothing weight s used.
   [[nodiscard]] double smoothing() const { return smoothing_; }
+  /// Centres in normalised coordinates u = (p - box centre) / (half the largest box extent).
+  [[nodiscard]] const Eigen::Matrix<double, 3, Eigen::Dynamic>& centres_normalised() const { return centres_; }
+  /// Position weights (mm), one column per centre.
+  [[nodiscard]] const Eigen::Matrix<double, 3, Eigen::Dynamic>& position_weights() const { return position_weights_; }
+  /// Position tail [a_0 a] (mm).
+  [[nodiscard]] const Eigen::Matrix<double, 3, 4>& position_tail() const { return position_tail_; }
+  /// Rotation weights (rad), one column per centre; zeros without orientations.
+  [[nodiscard]] const Eigen::Matrix<double, 3, Eigen::Dynamic>& rotation_weights() const { return rotation_weights_; }
+  /// Rotation tail [a_0 a] (rad); zeros without orientations.
+  [[nodiscard]] const Eigen::Matrix<double, 3, 4>& rotation_tail() const { return rotation_tail_; }
 
  private:
   RbfModel() = default;

@@ -1,0 +1,68 @@
+#pragma once
+/// A complete EM-to-optical calibration: the registration of the EM frame into the optical
+/// frame (paper eq. 1), the sensor-to-marker offsets (paper 2.2), the static field model
+/// (paper eqs. 2-3) and the reports that say how good each part is. Stored by
+/// `write_calibration_file`, applied by `EmCorrector`.
+
+#include <cstddef>
+#include <limits>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "hybridtrack/core/error.hpp"
+#include "hybridtrack/core/pose.hpp"
+#include "hybridtrack/field/cross_validation.hpp"
+#include "hybridtrack/field/field_model.hpp"
+
+namespace hybridtrack::field {
+
+/// What happens to a reading outside the calibrated volume. Either way its status is
+/// `OutOfVolume`: it is never extrapolated and never reported as corrected.
+enum class OutOfVolumePolicy {
+  PassUncorrected,  ///< registered into the optical frame (eq. 1) but not corrected
+  Drop,             ///< no position at all
+};
+
+/// "pass" or "drop".
+[[nodiscard]] std::string_view to_string(OutOfVolumePolicy policy);
+/// Parses "pass" or "drop"; the error names the text.
+[[nodiscard]] Result<OutOfVolumePolicy> parse_out_of_volume_policy(std::string_view text);
+
+/// How the EM-to-optical registration T_opt_em was found and how well it fits.
+struct RegistrationSummary {
+  std::string method = "svd";           ///< "svd" (paper eq. 1), "svd-robust" or "hand-eye"
+  std::size_t pairs = 0;                ///< pairs given
+  std::vector<std::size_t> rejected;    ///< pairs left out as outliers (row order of the input)
+  double fre_rms_mm = std::numeric_limits<double>::quiet_NaN();  ///< RMS residual of the kept pairs (mm)
+  double fre_max_mm = std::numeric_limits<double>::quiet_NaN();  ///< largest residual of the kept pairs (mm)
+};
+
+/// The pose of one EM sensor in the frame of the optical marker it is fixed to.
+struct SensorOffset {
+  std::string sensor;                  ///< sensor name as in the pairs files ("stylus")
+  Pose T_marker_sensor;                ///< sensor frame into the marker frame (mm)
+  std::string method;                  ///< "design", "monte-carlo" (paper 2.2), "least-squares", "hand-eye"
+  double residual_rms_mm = std::numeric_limits<double>::quiet_NaN();  ///< of that calibration (mm)
+};
+
+/// Everything `hybridtrack calibrate` found, as stored in a calibration file.
+struct Calibration {
+  std::string em_device = "unknown";       ///< which EM tracker this is for ("sim:paper-lab", a serial number)
+  std::string optical_device = "unknown";  ///< which optical tracker
+  std::string created_utc;                 ///< ISO 8601, e.g. "2026-12-13T23:50:00Z"
+  std::string source;                      ///< where the calibration data came from (file name)
+  Pose T_opt_em;                           ///< EM frame into the optical frame (mm), paper eq. 1
+  RegistrationSummary registration;
+  std::vector<SensorOffset> sensor_offsets;
+  std::shared_ptr<const FieldModel> model;  ///< null: registration only, readings are never corrected
+  FitReport fit;                            ///< of the model; empty (method "") without a model
+  double volume_margin_mm = 0.0;            ///< a reading within this of volume() counts as inside (mm), >= 0
+  OutOfVolumePolicy out_of_volume = OutOfVolumePolicy::PassUncorrected;
+
+  /// "nearest", "trilinear", "poly", "rbf", or "none" without a model.
+  [[nodiscard]] std::string_view method() const { return model ? model->method() : std::string_view("none"); }
+};
+
+}  // namespace hybridtrack::field

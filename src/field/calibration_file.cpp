@@ -1,0 +1,284 @@
+#include "hybridtrack/field/calibration_file.hpp"
+
+#include <zlib.h>
+
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "hybridtrack/field/model_json.hpp"
+#include "hybridtrack/io/text_file.hpp"
+#include "json_fields.hpp"
+
+namespace hybridtrack::field {
+
+using nlohmann::json;
+namespace jf = json_fields;
+
+std::string_view to_string(OutOfVolumePolicy policy) {
+  return policy == OutOfVolumePolicy::Drop ? "drop" : "pass";
+}
+
+Result<OutOfVolumePolicy> parse_out_of_volume_policy(std::string_view text) {
+  if (text == "pass") return OutOfVolumePolicy::PassUncorrected;
+  if (text == "drop") return OutOfVolumePolicy::Drop;
+  return fail(ErrorCode::InvalidArgument, fmt::format("out-of-volume policy '{}' is not 'pass' or 'drop'", text));
+}
+
+namespace {
+
+/// A figure that may be "not computed": NaN is stored as null.
+json figure(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+Result<double> figure_at(const json& obj, std::string_view key, std::string_view path) {
+  auto m = jf::member(obj, key, path);
+  if (!m) return std::unexpected(m.error());
+  if ((*m)->is_null()) return std::numeric_limits<double>::quiet_NaN();
+  return jf::number(**m, jf::join(path, key));
+}
+
+json fit_to_json(const FitReport& f) {
+  return json{{"method", f.method},
+              {"samples", f.samples},
+              {"residual_rms_mm", figure(f.residual_rms_mm)},
+              {"residual_max_mm", figure(f.residual_max_mm)},
+              {"cv_rms_mm", figure(f.cv_rms_mm)},
+              {"cv_max_mm", figure(f.cv_max_mm)},
+              {"cv_p95_mm", figure(f.cv_p95_mm)},
+              {"folds", f.folds},
+              {"rotation_residual_rms_deg", figure(f.rotation_residual_rms_deg)},
+              {"rotation_cv_rms_deg", figure(f.rotation_cv_rms_deg)},
+              {"coverage", figure(f.coverage)},
+              {"parameters", f.parameters}};
+}
+
+Result<FitReport> fit_from_json(const json& j, std::string_view path) {
+  FitReport f;
+  auto method = jf::string_at(j, "method", path);
+  if (!method) return std::unexpected(method.error());
+  f.method = *method;
+  auto samples = jf::count_at(j, "samples", path);
+  if (!samples) return std::unexpected(samples.error());
+  f.samples = *samples;
+  auto folds = jf::count_at(j, "folds", path);
+  if (!folds) return std::unexpected(folds.error());
+  f.folds = static_cast<int>(*folds);
+  auto parameters = jf::string_at(j, "parameters", path);
+  if (!parameters) return std::unexpected(parameters.error());
+  f.parameters = *parameters;
+  const std::pair<const char*, double*> figures[] = {
+      {"residual_rms_mm", &f.residual_rms_mm},
+      {"residual_max_mm", &f.residual_max_mm},
+      {"cv_rms_mm", &f.cv_rms_mm},
+      {"cv_max_mm", &f.cv_max_mm},
+      {"cv_p95_mm", &f.cv_p95_mm},
+      {"rotation_residual_rms_deg", &f.rotation_residual_rms_deg},
+      {"rotation_cv_rms_deg", &f.rotation_cv_rms_deg},
+      {"coverage", &f.coverage}};
+  for (const auto& [key, out] : figures) {
+    auto v = figure_at(j, key, path);
+    if (!v) return std::unexpected(v.error());
+    *out = *v;
+  }
+  return f;
+}
+
+}  // namespace
+
+std::string calibration_checksum(const json& j) {
+  json content = j;
+  content.erase("checksum");
+  const std::string text = content.dump();
+  const uLong crc = crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(text.data()),
+                          static_cast<uInt>(text.size()));
+  return fmt::format("crc32:{:08x}", static_cast<unsigned long>(crc));
+}
+
+Result<json> calibration_to_json(const Calibration& c) {
+  json j;
+  j["format"] = std::string(kCalibrationFormat);
+  j["version"] = kCalibrationFileVersion;
+  j["units"] = json{{"length", "mm"}, {"rotation", "rad unless the key says deg"}};
+  j["frames"] = json{{"T_opt_em", "maps EM-frame points into the optical-tracker frame: p_opt = T_opt_em p_em"},
+                     {"model", "EM frame: Delta(p_em) is added to a measured EM position before T_opt_em (eq. 3)"},
+                     {"T_marker_sensor", "maps sensor-frame points into the optical marker's frame"}};
+  j["em_device"] = c.em_device;
+  j["optical_device"] = c.optical_device;
+  j["created_utc"] = c.created_utc;
+  j["source"] = c.source;
+  j["method"] = std::string(c.method());
+  j["T_opt_em"] = jf::pose_json(c.T_opt_em);
+  j["registration"] = json{{"method", c.registration.method},
+                           {"pairs", c.registration.pairs},
+                           {"rejected", c.registration.rejected},
+                           {"fre_rms_mm", figure(c.registration.fre_rms_mm)},
+                           {"fre_max_mm", figure(c.registration.fre_max_mm)}};
+  json offsets = json::array();
+  for (const SensorOffset& o : c.sensor_offsets) {
+    offsets.push_back(json{{"sensor", o.sensor},
+                           {"T_marker_sensor", jf::pose_json(o.T_marker_sensor)},
+                           {"method", o.method},
+                           {"residual_rms_mm", figure(o.residual_rms_mm)}});
+  }
+  j["sensor_offsets"] = std::move(offsets);
+  j["volume_margin_mm"] = c.volume_margin_mm;
+  j["out_of_volume"] = std::string(to_string(c.out_of_volume));
+  if (c.model) {
+    auto model = model_to_json(*c.model);
+    if (!model) return std::unexpected(model.error());
+    j["volume"] = volume_to_json(c.model->volume());
+    j["fit"] = fit_to_json(c.fit);
+    j["model"] = std::move(*model);
+  } else {
+    j["volume"] = nullptr;
+    j["fit"] = nullptr;
+    j["model"] = nullptr;
+  }
+  j["checksum"] = calibration_checksum(j);
+  return j;
+}
+
+Result<Calibration> parse_calibration(std::string_view text, std::string_view source_name,
+                                      const CalibrationExpectation& expect) {
+  const auto error = [&](ErrorCode code, const std::string& what) {
+    return fail(code, fmt::format("calibration file {}: {}", source_name, what));
+  };
+  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) {
+    return error(ErrorCode::Parse, "is not valid JSON (truncated or damaged?)");
+  }
+  if (!j.is_object()) return error(ErrorCode::Parse, "is not a JSON object");
+  const auto format = j.find("format");
+  if (format == j.end() || !format->is_string() || format->get<std::string>() != kCalibrationFormat) {
+    return error(ErrorCode::Parse, fmt::format("format is {}, expected \"{}\"",
+                                               format == j.end() ? "missing" : format->dump(), kCalibrationFormat));
+  }
+  const auto version = j.find("version");
+  if (version == j.end() || !version->is_number_integer() || version->get<int>() != kCalibrationFileVersion) {
+    return error(ErrorCode::Parse, fmt::format("version {} is not supported (this build reads version {})",
+                                               version == j.end() ? "missing" : version->dump(),
+                                               kCalibrationFileVersion));
+  }
+  const auto checksum = j.find("checksum");
+  if (checksum == j.end() || !checksum->is_string()) return error(ErrorCode::Parse, "has no checksum");
+  const std::string expected = calibration_checksum(j);
+  if (checksum->get<std::string>() != expected) {
+    return error(ErrorCode::Parse, fmt::format("checksum {} does not match the content ({}): the file was damaged "
+                                               "or edited",
+                                               checksum->get<std::string>(), expected));
+  }
+  const auto wrap = [&](const Error& e) { return error(e.code, e.message); };
+
+  Calibration c;
+  for (const auto& [key, out] : {std::pair{"em_device", &c.em_device}, std::pair{"optical_device", &c.optical_device},
+                                 std::pair{"created_utc", &c.created_utc}, std::pair{"source", &c.source}}) {
+    auto s = jf::string_at(j, key, "");
+    if (!s) return wrap(s.error());
+    *out = *s;
+  }
+  if (!expect.em_device.empty() && expect.em_device != c.em_device) {
+    return error(ErrorCode::InvalidArgument, fmt::format("is for EM device '{}', not '{}'", c.em_device,
+                                                         expect.em_device));
+  }
+  if (!expect.optical_device.empty() && expect.optical_device != c.optical_device) {
+    return error(ErrorCode::InvalidArgument, fmt::format("is for optical device '{}', not '{}'", c.optical_device,
+                                                         expect.optical_device));
+  }
+  auto T = jf::pose_at(j, "T_opt_em", "");
+  if (!T) return wrap(T.error());
+  c.T_opt_em = *T;
+
+  auto reg = jf::member(j, "registration", "");
+  if (!reg) return wrap(reg.error());
+  auto reg_method = jf::string_at(**reg, "method", "registration");
+  if (!reg_method) return wrap(reg_method.error());
+  c.registration.method = *reg_method;
+  auto reg_pairs = jf::count_at(**reg, "pairs", "registration");
+  if (!reg_pairs) return wrap(reg_pairs.error());
+  c.registration.pairs = *reg_pairs;
+  auto rejected = jf::member(**reg, "rejected", "registration");
+  if (!rejected) return wrap(rejected.error());
+  if (!(*rejected)->is_array()) return error(ErrorCode::Parse, "registration.rejected: expected an array");
+  for (const json& r : **rejected) {
+    if (!r.is_number_unsigned()) return error(ErrorCode::Parse, "registration.rejected: expected row numbers");
+    c.registration.rejected.push_back(r.get<std::size_t>());
+  }
+  auto fre = figure_at(**reg, "fre_rms_mm", "registration");
+  if (!fre) return wrap(fre.error());
+  c.registration.fre_rms_mm = *fre;
+  auto fre_max = figure_at(**reg, "fre_max_mm", "registration");
+  if (!fre_max) return wrap(fre_max.error());
+  c.registration.fre_max_mm = *fre_max;
+
+  auto offsets = jf::member(j, "sensor_offsets", "");
+  if (!offsets) return wrap(offsets.error());
+  if (!(*offsets)->is_array()) return error(ErrorCode::Parse, "sensor_offsets: expected an array");
+  for (std::size_t i = 0; i < (*offsets)->size(); ++i) {
+    const json& o = (**offsets)[i];
+    const std::string path = fmt::format("sensor_offsets[{}]", i);
+    SensorOffset so;
+    auto name = jf::string_at(o, "sensor", path);
+    if (!name) return wrap(name.error());
+    so.sensor = *name;
+    auto pose = jf::pose_at(o, "T_marker_sensor", path);
+    if (!pose) return wrap(pose.error());
+    so.T_marker_sensor = *pose;
+    auto method = jf::string_at(o, "method", path);
+    if (!method) return wrap(method.error());
+    so.method = *method;
+    auto rms = figure_at(o, "residual_rms_mm", path);
+    if (!rms) return wrap(rms.error());
+    so.residual_rms_mm = *rms;
+    c.sensor_offsets.push_back(std::move(so));
+  }
+
+  auto margin = jf::number_at(j, "volume_margin_mm", "");
+  if (!margin) return wrap(margin.error());
+  if (*margin < 0.0) return error(ErrorCode::Parse, fmt::format("volume_margin_mm {} is negative", *margin));
+  c.volume_margin_mm = *margin;
+  auto policy_text = jf::string_at(j, "out_of_volume", "");
+  if (!policy_text) return wrap(policy_text.error());
+  auto policy = parse_out_of_volume_policy(*policy_text);
+  if (!policy) return error(ErrorCode::Parse, fmt::format("out_of_volume: {}", policy.error().message));
+  c.out_of_volume = *policy;
+
+  auto method = jf::string_at(j, "method", "");
+  if (!method) return wrap(method.error());
+  auto model_json = jf::member(j, "model", "");
+  if (!model_json) return wrap(model_json.error());
+  if ((*model_json)->is_null()) {
+    if (*method != "none") {
+      return error(ErrorCode::Parse, fmt::format("method is '{}' but the file holds no model", *method));
+    }
+    return c;
+  }
+  auto model = model_from_json(**model_json, "model");
+  if (!model) return wrap(model.error());
+  if ((*model)->method() != *method) {
+    return error(ErrorCode::Parse,
+                 fmt::format("method is '{}' but the model is '{}'", *method, (*model)->method()));
+  }
+  c.model = std::move(*model);
+  auto fit_json = jf::member(j, "fit", "");
+  if (!fit_json) return wrap(fit_json.error());
+  auto fit = fit_from_json(**fit_json, "fit");
+  if (!fit) return wrap(fit.error());
+  c.fit = std::move(*fit);
+  return c;
+}
+
+Result<void> write_calibration_file(const std::filesystem::path& path, const Calibration& calibration) {
+  auto j = calibration_to_json(calibration);
+  if (!j) return std::unexpected(j.error());
+  return io::write_text_file_atomic(path, j->dump(2) + "\n");
+}
+
+Result<Calibration> read_calibration_file(const std::filesystem::path& path, const CalibrationExpectation& expect) {
+  auto text = io::read_text_file(path);
+  if (!text) return std::unexpected(text.error());
+  return parse_calibration(*text, path.string(), expect);
+}
+
+}  // namespace hybridtrack::field
