@@ -9,7 +9,7 @@ set(HYBRIDTRACK_REALDATA_DIR "${PROJECT_SOURCE_DIR}/../shared/realdata" CACHE PA
 # hybridtrack_test(<name> SOURCES ... DEPS ...): one GoogleTest executable whose test
 # cases are registered with CTest one by one.
 function(hybridtrack_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PROPERTIES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -17,11 +17,11 @@ function(hybridtrack_test name)
     HYBRIDTRACK_REALDATA_DIR="${HYBRIDTRACK_REALDATA_DIR}"
     HYBRIDTRACK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   hybridtrack_set_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${ARG_PROPERTIES})
 endfunction()
 
 hybridtrack_test(core_test
-  SOURCES core/pose_test.cpp core/tracking_status_test.cpp
+  SOURCES core/pose_test.cpp core/tracking_status_test.cpp core/statistics_test.cpp
   DEPS hybridtrack::core)
 
 hybridtrack_test(registration_test
@@ -34,12 +34,13 @@ hybridtrack_test(registration_test
 
 hybridtrack_test(field_test
   SOURCES field/grid_lut_test.cpp field/polynomial_model_test.cpp field/rbf_model_test.cpp
-          field/cross_validation_test.cpp
+          field/cross_validation_test.cpp field/model_json_test.cpp field/calibration_file_test.cpp
+          field/em_corrector_test.cpp
   DEPS hybridtrack::field)
 
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
-          io/pose_series_test.cpp
+          io/pose_series_test.cpp io/calibration_csv_test.cpp
   DEPS hybridtrack::io)
 
 hybridtrack_test(cli_test
@@ -55,7 +56,14 @@ hybridtrack_test(sim_test
   DEPS hybridtrack::sim)
 target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-# Whole-scenario runs: slower (about 20 s each in release), so a target of their own.
+# Whole-scenario runs: slower (about 10-20 s each in release), so a target of their own.
+# One `paper-lab` run, written by a CTest fixture, is shared by every test that reads it.
+set(HYBRIDTRACK_PAPER_LAB_DIR "${CMAKE_CURRENT_BINARY_DIR}/paper-lab-run")
+add_test(NAME paper_lab_simulation
+  COMMAND hybridtrack simulate --scenario paper-lab --out ${HYBRIDTRACK_PAPER_LAB_DIR} --quiet)
+set_tests_properties(paper_lab_simulation PROPERTIES FIXTURES_SETUP paper_lab TIMEOUT 300)
 hybridtrack_test(scenario_test
-  SOURCES sim/scenario_ranges_test.cpp
-  DEPS hybridtrack::sim hybridtrack::io)
+  SOURCES sim/scenario_ranges_test.cpp sim/simulation_files_test.cpp
+  DEPS hybridtrack::sim hybridtrack::io hybridtrack::registration
+  PROPERTIES FIXTURES_REQUIRED paper_lab ENVIRONMENT HYBRIDTRACK_PAPER_LAB_DIR=${HYBRIDTRACK_PAPER_LAB_DIR})
+add_dependencies(scenario_test hybridtrack)

@@ -2,6 +2,7 @@
 // model (eqs. 2-3) from calibration pairs, with a cross-validated report, written as a
 // calibration file.
 #include <chrono>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -31,6 +32,8 @@ struct CalibrateArgs {
   std::string out_path;
   std::string report_path;
   std::vector<std::string> sensors;
+  double t_from_s = -std::numeric_limits<double>::infinity();
+  double t_to_s = std::numeric_limits<double>::infinity();
   std::string handeye_path;
   double grid_spacing_mm = 50.0;
   int degree = -1;
@@ -39,8 +42,10 @@ struct CalibrateArgs {
   double smoothing = 1e-3;
   std::size_t max_centres = 3000;
   int folds = 5;
+  double cv_block_mm = 50.0;
   std::uint64_t seed = 1;
-  double volume_margin_mm = 0.0;
+  double volume_margin_mm = 5.0;
+  double support_cell_mm = 25.0;
   std::string out_of_volume = "pass";
   std::string em_device = "unknown";
   std::string optical_device = "unknown";
@@ -77,12 +82,15 @@ field::FieldFitter make_fitter(const CalibrateArgs& a, bool for_cv) {
     o.max_degree = a.max_degree;
     o.lambda = a.lambda;
     o.folds = a.folds;
+    o.cv_block_mm = a.cv_block_mm;
     o.seed = a.seed;
+    o.support_cell_mm = a.support_cell_mm;
     return [o](const field::FieldSamples& s) { return field::fit_polynomial(s, o); };
   }
   field::RbfOptions o;
   o.smoothing = a.smoothing;
   o.max_centres = a.max_centres;
+  o.support_cell_mm = a.support_cell_mm;
   return [o](const field::FieldSamples& s) { return field::fit_rbf(s, o); };
 }
 
@@ -115,7 +123,7 @@ int run_calibrate(const CalibrateArgs& a) {
     fmt::print(stderr, "error: --out-of-volume: {}\n", policy.error().message);
     return kExitUsage;
   }
-  auto pairs = io::read_calibration_pairs(a.pairs_path, a.sensors);
+  auto pairs = io::read_calibration_pairs(a.pairs_path, {a.sensors, a.t_from_s, a.t_to_s});
   if (!pairs) {
     fmt::print(stderr, "error: {}\n", pairs.error().message);
     return kExitInputError;
@@ -180,7 +188,7 @@ int run_calibrate(const CalibrateArgs& a) {
     fmt::print(stderr, "error: {}: {} fit: {}\n", a.pairs_path, a.method, model.error().message);
     return kExitInputError;
   }
-  auto report = field::cross_validate(samples, a.folds, a.seed, make_fitter(a, true));
+  auto report = field::cross_validate(samples, a.folds, a.seed, make_fitter(a, true), a.cv_block_mm);
   if (!report) {
     fmt::print(stderr, "error: {}: cross-validation: {}\n", a.pairs_path, report.error().message);
     return kExitInputError;
@@ -218,10 +226,16 @@ int run_calibrate(const CalibrateArgs& a) {
   fmt::print("volume (EM, mm):   [{:.1f}, {:.1f}, {:.1f}] .. [{:.1f}, {:.1f}, {:.1f}], margin {} mm, outside: {}\n",
              v.min_mm.x(), v.min_mm.y(), v.min_mm.z(), v.max_mm.x(), v.max_mm.y(), v.max_mm.z(), a.volume_margin_mm,
              a.out_of_volume);
+  if (!v.supported.empty()) {
+    fmt::print("support:           {:.0f} % of the box's {:.0f} mm cells are within a cell of a sample (the rest is "
+               "outside the volume)\n",
+               100.0 * v.supported_share(), v.cell_mm);
+  }
   fmt::print("fit residual:      RMS {}, max {}\n", fmt_mm(cal.fit.residual_rms_mm), fmt_mm(cal.fit.residual_max_mm));
-  fmt::print("{}-fold CV:         RMS {}, p95 {}, max {}{}\n", cal.fit.folds, fmt_mm(cal.fit.cv_rms_mm),
+  fmt::print("{}-fold CV:         RMS {}, p95 {}, max {} ({}{})\n", cal.fit.folds, fmt_mm(cal.fit.cv_rms_mm),
              fmt_mm(cal.fit.cv_p95_mm), fmt_mm(cal.fit.cv_max_mm),
-             (a.method == "nearest" || a.method == "trilinear") ? " (held-out nodes filled from neighbours)" : "");
+             a.cv_block_mm > 0.0 ? fmt::format("{:g} mm cubes held out", a.cv_block_mm) : "single samples held out",
+             (a.method == "nearest" || a.method == "trilinear") ? "; held-out nodes filled from neighbours" : "");
   fmt::print("rotation:          fit RMS {}, CV RMS {}\n", fmt_deg(cal.fit.rotation_residual_rms_deg),
              fmt_deg(cal.fit.rotation_cv_rms_deg));
   fmt::print("coverage:          {:.0f} % of a 5x5x5 subdivision of the volume holds a sample\n",
@@ -265,6 +279,8 @@ void add_calibrate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--out", a->out_path, "Calibration file to write (JSON)")->required();
   cmd->add_option("--report", a->report_path, "Also write the figures (no model parameters) as JSON");
   cmd->add_option("--sensor", a->sensors, "Use only rows of this sensor (repeatable; needs a 'sensor' column)");
+  cmd->add_option("--from", a->t_from_s, "Use only rows with t >= this (s; needs a 't' column)");
+  cmd->add_option("--to", a->t_to_s, "Use only rows with t <= this (s; needs a 't' column)");
   cmd->add_option("--handeye", a->handeye_path, "Store T_marker_sensor from this `hybridtrack handeye` report");
   cmd->add_option("--grid-spacing", a->grid_spacing_mm, "nearest/trilinear: lattice pitch in mm")
       ->check(positive_number());
@@ -275,9 +291,15 @@ void add_calibrate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--lambda", a->lambda, "poly: relative ridge weight")->check(non_negative_number());
   cmd->add_option("--smoothing", a->smoothing, "rbf: smoothing weight")->check(non_negative_number());
   cmd->add_option("--max-centres", a->max_centres, "rbf: largest number of centres")->check(CLI::Range(4, 20000));
+  cmd->add_option("--support-cell", a->support_cell_mm,
+                  "poly/rbf: cell size of the volume's support mask in mm (0: the bounding box)")
+      ->check(non_negative_number());
   cmd->add_option("--folds", a->folds, "k of the k-fold cross-validation")->check(CLI::Range(2, 100));
+  cmd->add_option("--cv-block", a->cv_block_mm,
+                  "Cross-validation holds out whole cubes of this size in mm (0: single samples)")
+      ->check(non_negative_number());
   cmd->add_option("--seed", a->seed, "Seed of the fold shuffle");
-  cmd->add_option("--volume-margin", a->volume_margin_mm, "Readings this close outside the volume count as inside (mm)")
+  cmd->add_option("--volume-margin", a->volume_margin_mm, "Readings this close outside the volume's box count as inside (mm): the jitter of a reading at a face")
       ->check(non_negative_number());
   cmd->add_option("--out-of-volume", a->out_of_volume, "Readings outside the volume: pass (uncorrected) or drop")
       ->check(CLI::IsMember({"pass", "drop"}));

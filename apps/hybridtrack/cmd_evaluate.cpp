@@ -2,6 +2,7 @@
 // to make it: uncorrected (eq. 1 only) and corrected (eq. 3) errors side by side, as in the
 // paper's Table 1 (|dx|, |dy|, |dz| and euclidean, optical frame), plus orientation.
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -25,6 +26,8 @@ struct EvaluateArgs {
   std::string pairs_path;
   std::string out_path;
   std::vector<std::string> sensors;
+  double t_from_s = -std::numeric_limits<double>::infinity();
+  double t_to_s = std::numeric_limits<double>::infinity();
 };
 
 /// Errors of one set of positions against the references (optical frame).
@@ -79,7 +82,7 @@ int run_evaluate(const EvaluateArgs& a) {
     fmt::print(stderr, "error: {}\n", cal.error().message);
     return kExitInputError;
   }
-  auto pairs = io::read_calibration_pairs(a.pairs_path, a.sensors);
+  auto pairs = io::read_calibration_pairs(a.pairs_path, {a.sensors, a.t_from_s, a.t_to_s});
   if (!pairs) {
     fmt::print(stderr, "error: {}\n", pairs.error().message);
     return kExitInputError;
@@ -144,6 +147,8 @@ void add_evaluate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--pairs", a->pairs_path, "Test pairs CSV (the calibrate format), not used for the calibration")
       ->required();
   cmd->add_option("--sensor", a->sensors, "Use only rows of this sensor (repeatable)");
+  cmd->add_option("--from", a->t_from_s, "Use only rows with t >= this (s; needs a 't' column)");
+  cmd->add_option("--to", a->t_to_s, "Use only rows with t <= this (s; needs a 't' column)");
   cmd->add_option("--out", a->out_path, "Write the figures as JSON to this file");
   cmd->callback([a, &exit_code] { exit_code = run_evaluate(*a); });
 }

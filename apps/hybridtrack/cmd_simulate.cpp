@@ -21,6 +21,7 @@ struct SimulateArgs {
   std::string out_dir;
   std::optional<std::uint64_t> seed;
   double duration_s = 0.0;
+  std::size_t dwell_readings = 0;
   bool quiet = false;
 };
 
@@ -41,6 +42,7 @@ int run_simulate(const SimulateArgs& args) {
   sim::SimulationFileOptions options;
   options.out_dir = args.out_dir;
   options.duration_s = args.duration_s;
+  options.dwell_readings = args.dwell_readings;
   const auto start = std::chrono::steady_clock::now();
   if (!args.quiet) {
     options.progress = [start](double t, double total) {
@@ -67,7 +69,11 @@ int run_simulate(const SimulateArgs& args) {
     fmt::print("  {:<10} not seen in {:.1f} % of optical frames\n", summary->optical_tool_names[k],
                100.0 * summary->optical_missing_share[k]);
   }
-  if (summary->pairs > 0) fmt::print("  pairs:   {} calibration pairs in pairs.csv\n", summary->pairs);
+  if (summary->pairs > 0) {
+    fmt::print("  pairs:   {} calibration pairs in pairs.csv, {} pose pairs in handeye.csv\n", summary->pairs,
+               summary->handeye_rows);
+  }
+  if (summary->freehand_rows > 0) fmt::print("  freehand: {} slow-motion pairs in freehand.csv\n", summary->freehand_rows);
   fmt::print("  output:  {}\n", args.out_dir);
 
   nlohmann::json j;
@@ -84,6 +90,8 @@ int run_simulate(const SimulateArgs& args) {
   j["optical_missing_share"] = missing;
   j["pairs"] = summary->pairs;
   j["dwells_skipped"] = summary->dwells_skipped;
+  j["handeye_rows"] = summary->handeye_rows;
+  j["freehand_rows"] = summary->freehand_rows;
   j["version"] = HYBRIDTRACK_VERSION;
   if (auto w = write_json_file(std::filesystem::path(args.out_dir) / "summary.json", j); !w) {
     fmt::print(stderr, "error: {}\n", w.error().message);
@@ -103,6 +111,8 @@ void add_simulate_command(CLI::App& app, int& exit_code) {
       ->required();
   cmd->add_option("--out", args->out_dir, "Output folder (created if missing)")->required();
   cmd->add_option("--seed", args->seed, "Override the scene's seed");
+  cmd->add_option("--dwell-readings", args->dwell_readings,
+                  "Calibration pairs average at most this many readings per dwell (0: all; 1: single readings)");
   cmd->add_option("--duration", args->duration_s, "Seconds to simulate (default: the scene's duration)")
       ->check(positive_number());
   cmd->add_flag("--quiet", args->quiet, "No progress bar");

@@ -10,7 +10,7 @@ double percentile(std::span<const double> values, double p) {
   if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::vector<double> sorted(values.begin(), values.end());
   std::sort(sorted.begin(), sorted.end());
-  const double rank = std::ceil(p / 100.0 * static_cast<double>(sorted.size()));
+  const double rank = std::ceil(p * static_cast<double>(sorted.size()) / 100.0);  // p * n first: exact for whole p
   const auto index = static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(sorted.size()))) - 1;
   return sorted[index];
 }

@@ -48,6 +48,7 @@ json fit_to_json(const FitReport& f) {
               {"cv_max_mm", figure(f.cv_max_mm)},
               {"cv_p95_mm", figure(f.cv_p95_mm)},
               {"folds", f.folds},
+              {"cv_block_mm", f.cv_block_mm},
               {"rotation_residual_rms_deg", figure(f.rotation_residual_rms_deg)},
               {"rotation_cv_rms_deg", figure(f.rotation_cv_rms_deg)},
               {"coverage", figure(f.coverage)},
@@ -68,6 +69,9 @@ Result<FitReport> fit_from_json(const json& j, std::string_view path) {
   auto parameters = jf::string_at(j, "parameters", path);
   if (!parameters) return std::unexpected(parameters.error());
   f.parameters = *parameters;
+  auto block = jf::number_at(j, "cv_block_mm", path);
+  if (!block) return std::unexpected(block.error());
+  f.cv_block_mm = *block;
   const std::pair<const char*, double*> figures[] = {
       {"residual_rms_mm", &f.residual_rms_mm},
       {"residual_max_mm", &f.residual_max_mm},
@@ -248,17 +252,27 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
   if (!method) return wrap(method.error());
   auto model_json = jf::member(j, "model", "");
   if (!model_json) return wrap(model_json.error());
+  auto volume_json = jf::member(j, "volume", "");
+  if (!volume_json) return wrap(volume_json.error());
   if ((*model_json)->is_null()) {
     if (*method != "none") {
       return error(ErrorCode::Parse, fmt::format("method is '{}' but the file holds no model", *method));
     }
+    if (!(*volume_json)->is_null()) return error(ErrorCode::Parse, "volume is given but the file holds no model");
     return c;
   }
+  if ((*volume_json)->is_null()) return error(ErrorCode::Parse, "volume is null but the file holds a model");
+  auto volume = volume_from_json(**volume_json, "volume");
+  if (!volume) return wrap(volume.error());
   auto model = model_from_json(**model_json, "model");
   if (!model) return wrap(model.error());
   if ((*model)->method() != *method) {
     return error(ErrorCode::Parse,
                  fmt::format("method is '{}' but the model is '{}'", *method, (*model)->method()));
+  }
+  const Volume& v = (*model)->volume();
+  if (v.min_mm != volume->min_mm || v.max_mm != volume->max_mm || v.supported != volume->supported) {
+    return error(ErrorCode::Parse, "volume does not match the model's volume");
   }
   c.model = std::move(*model);
   auto fit_json = jf::member(j, "fit", "");

@@ -134,6 +134,38 @@ Volume bounding_volume(const std::vector<Eigen::Vector3d>& points_em) {
   return v;
 }
 
+Volume supported_volume(const std::vector<Eigen::Vector3d>& points_em, double cell_mm) {
+  Volume v = bounding_volume(points_em);
+  if (!(cell_mm > 0.0) || points_em.empty()) return v;
+  const Eigen::Vector3d extent = v.max_mm - v.min_mm;
+  constexpr double kMaxCells = 1e6;
+  double cell = cell_mm;
+  const auto count = [&](double c) {
+    return ((extent / c).array().floor() + 1.0).prod();
+  };
+  while (count(cell) > kMaxCells) cell *= 1.25;
+  v.cell_mm = cell;
+  for (int a = 0; a < 3; ++a) v.cells[static_cast<std::size_t>(a)] = static_cast<std::size_t>(std::floor(extent(a) / cell)) + 1;
+  const std::array<std::size_t, 3>& n = v.cells;
+  std::vector<std::uint8_t> hit(n[0] * n[1] * n[2], 0);
+  const auto cell_of = [&](const Eigen::Vector3d& p, int a) {
+    const double u = (p(a) - v.min_mm(a)) / cell;
+    return u <= 0.0 ? std::size_t{0} : std::min(static_cast<std::size_t>(u), n[static_cast<std::size_t>(a)] - 1);
+  };
+  for (const Eigen::Vector3d& p : points_em) hit[cell_of(p, 0) + n[0] * (cell_of(p, 1) + n[1] * cell_of(p, 2))] = 1;
+  v.supported.assign(hit.size(), 0);
+  for (std::size_t k = 0; k < n[2]; ++k)
+    for (std::size_t j = 0; j < n[1]; ++j)
+      for (std::size_t i = 0; i < n[0]; ++i) {
+        if (hit[i + n[0] * (j + n[1] * k)] == 0) continue;
+        for (std::size_t dk = k == 0 ? 0 : k - 1; dk <= std::min(k + 1, n[2] - 1); ++dk)
+          for (std::size_t dj = j == 0 ? 0 : j - 1; dj <= std::min(j + 1, n[1] - 1); ++dj)
+            for (std::size_t di = i == 0 ? 0 : i - 1; di <= std::min(i + 1, n[0] - 1); ++di)
+              v.supported[di + n[0] * (dj + n[1] * dk)] = 1;
+      }
+  return v;
+}
+
 double volume_coverage(const std::vector<Eigen::Vector3d>& points_em, const Volume& volume, int cells) {
   if (cells < 1) return kNotComputed;
   const auto c = static_cast<std::size_t>(cells);
@@ -173,6 +205,34 @@ std::vector<int> cv_fold_assignment(std::size_t n, int folds, std::uint64_t seed
   return fold;
 }
 
+std::vector<int> cv_block_fold_assignment(const std::vector<Eigen::Vector3d>& points_em, double block_mm, int folds,
+                                          std::uint64_t seed, std::size_t* blocks) {
+  std::vector<int> fold(points_em.size(), 0);
+  if (points_em.empty() || !(block_mm > 0.0)) {
+    if (blocks != nullptr) *blocks = 0;
+    return fold;
+  }
+  const Volume box = bounding_volume(points_em);
+  using Key = std::array<std::int64_t, 3>;
+  std::vector<Key> key(points_em.size());
+  for (std::size_t i = 0; i < points_em.size(); ++i) {
+    for (int a = 0; a < 3; ++a) {
+      key[i][static_cast<std::size_t>(a)] =
+          static_cast<std::int64_t>(std::floor((points_em[i](a) - box.min_mm(a)) / block_mm));
+    }
+  }
+  std::vector<Key> cubes = key;
+  std::sort(cubes.begin(), cubes.end());
+  cubes.erase(std::unique(cubes.begin(), cubes.end()), cubes.end());
+  if (blocks != nullptr) *blocks = cubes.size();
+  const std::vector<int> cube_fold = cv_fold_assignment(cubes.size(), folds, seed);
+  for (std::size_t i = 0; i < points_em.size(); ++i) {
+    const auto it = std::lower_bound(cubes.begin(), cubes.end(), key[i]);
+    fold[i] = cube_fold[static_cast<std::size_t>(it - cubes.begin())];
+  }
+  return fold;
+}
+
 bool FitReport::usable() const {
   const bool rotation_consistent = std::isnan(rotation_residual_rms_deg) == std::isnan(rotation_cv_rms_deg) &&
                                    !std::isinf(rotation_residual_rms_deg) && !std::isinf(rotation_cv_rms_deg);
@@ -181,7 +241,8 @@ bool FitReport::usable() const {
          rotation_consistent;
 }
 
-Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed, const FieldFitter& fit) {
+Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed, const FieldFitter& fit,
+                                 double block_mm) {
   if (Result<void> ok = check_samples(samples); !ok) return std::unexpected(ok.error());
   const std::size_t n = samples.size();
   if (folds < 2 || static_cast<std::size_t>(folds) > n) {
@@ -190,7 +251,22 @@ Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::ui
   }
   if (!fit) return fail(ErrorCode::InvalidArgument, "cross-validation was given no fit function");
   const bool with_rotation = samples.has_orientation();
-  const std::vector<int> fold_of = cv_fold_assignment(n, folds, seed);
+  if (!std::isfinite(block_mm) || block_mm < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("cross-validation block size {} mm is not a finite value >= 0", block_mm));
+  }
+  std::vector<int> fold_of;
+  if (block_mm > 0.0) {
+    std::size_t blocks = 0;
+    fold_of = cv_block_fold_assignment(samples.p_measured_em, block_mm, folds, seed, &blocks);
+    if (blocks < static_cast<std::size_t>(folds)) {
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("blocked cross-validation: the samples occupy {} cubes of {} mm, fewer than {} folds",
+                              blocks, block_mm, folds));
+    }
+  } else {
+    fold_of = cv_fold_assignment(n, folds, seed);
+  }
 
   std::vector<double> held_out(n, 0.0);
   std::vector<double> held_out_rotation;
@@ -233,6 +309,7 @@ Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::ui
   report.method = std::string(model.method());
   report.samples = n;
   report.folds = folds;
+  report.cv_block_mm = block_mm;
   report.residual_rms_mm = rms(residual);
   report.residual_max_mm = *std::max_element(residual.begin(), residual.end());
   report.cv_rms_mm = rms(held_out);

@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -46,7 +47,7 @@ inline Result<double> number_at(const json& obj, std::string_view key, std::stri
 inline Result<std::size_t> count_at(const json& obj, std::string_view key, std::string_view path) {
   auto m = member(obj, key, path);
   if (!m) return std::unexpected(m.error());
-  if (!(*m)->is_number_unsigned()) {
+  if (!(*m)->is_number_integer() || (*m)->get<std::int64_t>() < 0) {
     return fail(ErrorCode::Parse, fmt::format("{}: expected a count (integer >= 0), got {}", join(path, key),
                                               (*m)->dump()));
   }

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <string>
 #include <utility>
 #include <vector>
@@ -80,7 +81,17 @@ Result<GridLut> grid_from_json(const json& j, const std::string& path) {
 }  // namespace
 
 json volume_to_json(const Volume& volume) {
-  return json{{"min_mm", jf::vec3_json(volume.min_mm)}, {"max_mm", jf::vec3_json(volume.max_mm)}};
+  json j{{"min_mm", jf::vec3_json(volume.min_mm)}, {"max_mm", jf::vec3_json(volume.max_mm)}};
+  if (volume.supported.empty()) {
+    j["support"] = nullptr;
+  } else {
+    std::string mask(volume.supported.size(), '0');
+    for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = volume.supported[i] != 0 ? '1' : '0';
+    j["support"] = json{{"cell_mm", volume.cell_mm},
+                        {"cells", json::array({volume.cells[0], volume.cells[1], volume.cells[2]})},
+                        {"supported", std::move(mask)}};
+  }
+  return j;
 }
 
 Result<Volume> volume_from_json(const json& j, std::string_view path) {
@@ -95,6 +106,46 @@ Result<Volume> volume_from_json(const json& j, std::string_view path) {
   }
   v.min_mm = *lo;
   v.max_mm = *hi;
+  auto support = jf::member(j, "support", path);
+  if (!support) return std::unexpected(support.error());
+  if ((*support)->is_null()) return v;
+  const std::string where = jf::join(path, "support");
+  auto cell = jf::number_at(**support, "cell_mm", where);
+  if (!cell) return std::unexpected(cell.error());
+  if (!(*cell > 0.0)) return fail(ErrorCode::Parse, fmt::format("{}.cell_mm: {} is not > 0", where, *cell));
+  auto cells = jf::member(**support, "cells", where);
+  if (!cells) return std::unexpected(cells.error());
+  const json& c = **cells;
+  if (!c.is_array() || c.size() != 3 || !c[0].is_number_unsigned() || !c[1].is_number_unsigned() ||
+      !c[2].is_number_unsigned()) {
+    return fail(ErrorCode::Parse, fmt::format("{}.cells: expected 3 cell counts (integers >= 1)", where));
+  }
+  const std::array<std::size_t, 3> n{c[0].get<std::size_t>(), c[1].get<std::size_t>(), c[2].get<std::size_t>()};
+  for (int a = 0; a < 3; ++a) {
+    const std::size_t want =
+        static_cast<std::size_t>(std::floor((v.max_mm(a) - v.min_mm(a)) / *cell)) + 1;
+    if (n[static_cast<std::size_t>(a)] != want) {
+      return fail(ErrorCode::Parse, fmt::format("{}.cells: {} cells along axis {} do not cover the box at {} mm "
+                                                "(need {})",
+                                                where, n[static_cast<std::size_t>(a)], a, *cell, want));
+    }
+  }
+  auto mask = jf::string_at(**support, "supported", where);
+  if (!mask) return std::unexpected(mask.error());
+  if (mask->size() != n[0] * n[1] * n[2]) {
+    return fail(ErrorCode::Parse, fmt::format("{}.supported: {} characters for {} x {} x {} cells", where, mask->size(),
+                                              n[0], n[1], n[2]));
+  }
+  v.cell_mm = *cell;
+  v.cells = n;
+  v.supported.resize(mask->size());
+  for (std::size_t i = 0; i < mask->size(); ++i) {
+    const char ch = (*mask)[i];
+    if (ch != '0' && ch != '1') {
+      return fail(ErrorCode::Parse, fmt::format("{}.supported[{}]: '{}' is not 0 or 1", where, i, ch));
+    }
+    v.supported[i] = ch == '1' ? 1 : 0;
+  }
   return v;
 }
 
@@ -187,8 +238,9 @@ Result<std::shared_ptr<const FieldModel>> model_from_json(const json& j, std::st
     auto rt = jf::rows_at(j, "rotation_tail_rad", path);
     if (!rt) return std::unexpected(rt.error());
     if (pt->cols() != 4 || rt->cols() != 4) {
-      return fail(ErrorCode::Parse, fmt::format("{}: the tails must be 3 x 4 (got 3 x {} and 3 x {})", path,
-                                                pt->cols(), rt->cols()));
+      return fail(ErrorCode::Parse, fmt::format("{}.{}: expected 3 x 4, got 3 x {}", path,
+                                                pt->cols() != 4 ? "position_tail_mm" : "rotation_tail_rad",
+                                                pt->cols() != 4 ? pt->cols() : rt->cols()));
     }
     auto r = RbfModel::from_parameters(*smoothing, *given, *volume, std::move(*centres), std::move(*pw),
                                        Eigen::Matrix<double, 3, 4>(*pt), std::move(*rw),
@@ -203,7 +255,8 @@ Result<std::shared_ptr<const FieldModel>> model_from_json(const json& j, std::st
     return fail(ErrorCode::Parse, fmt::format("{}.corrects_orientation says {} but the stored parameters say {}",
                                               path, *orientation, model->corrects_orientation()));
   }
-  if ((model->volume().min_mm - volume->min_mm).norm() > 1e-9 || (model->volume().max_mm - volume->max_mm).norm() > 1e-9) {
+  if ((model->volume().min_mm - volume->min_mm).norm() > 1e-9 || (model->volume().max_mm - volume->max_mm).norm() > 1e-9 ||
+      model->volume().supported != volume->supported) {
     return fail(ErrorCode::Parse, fmt::format("{}.volume does not match the volume of the stored {} model", path, *method));
   }
   return model;

@@ -59,6 +59,14 @@ Result<void> check_options(const PolynomialOptions& o) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("polynomial ridge lambda {} is not a finite value >= 0", o.lambda));
   }
+  if (!std::isfinite(o.cv_block_mm) || o.cv_block_mm < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial CV block {} mm is not a finite value >= 0", o.cv_block_mm));
+  }
+  if (!std::isfinite(o.support_cell_mm) || o.support_cell_mm < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("polynomial support cell {} mm is not a finite value >= 0", o.support_cell_mm));
+  }
   if (o.degree == -1 && o.folds < 2) {
     return fail(ErrorCode::InvalidArgument, fmt::format("degree selection needs folds >= 2, got {}", o.folds));
   }
@@ -90,18 +98,33 @@ Result<std::unique_ptr<PolynomialModel>> PolynomialModel::fit(const FieldSamples
                               "degree 1 (4 basis functions), but {} samples leave only {}",
                               folds, polynomial_basis_count(1), n, smallest_training));
     }
+    // Spatial blocks when the samples fill enough of them, single samples otherwise.
+    double block_mm = options.cv_block_mm;
+    if (block_mm > 0.0) {
+      std::size_t blocks = 0;
+      (void)cv_block_fold_assignment(samples.p_measured_em, block_mm, options.folds, options.seed, &blocks);
+      if (blocks < 2 * static_cast<std::size_t>(options.folds)) block_mm = 0.0;
+    }
     std::vector<double> cv_rms;
     for (int d = 1; d <= top; ++d) {
       PolynomialOptions fixed = options;
       fixed.degree = d;
-      Result<FitReport> report = cross_validate(samples, options.folds, options.seed,
-                                                [&](const FieldSamples& s) { return fit_polynomial(s, fixed); });
+      Result<FitReport> report = cross_validate(
+          samples, options.folds, options.seed, [&](const FieldSamples& s) { return fit_polynomial(s, fixed); },
+          block_mm);
+      if (!report && block_mm > 0.0) break;  // a blocked training fold too small for degree d: stop here
       if (!report) return std::unexpected(report.error().with_context(fmt::format("degree selection, degree {}", d)));
       cv_rms.push_back(report->cv_rms_mm);
     }
+    if (cv_rms.empty()) {
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("degree selection: no degree could be cross-validated on {} samples in {} mm blocks", n,
+                              block_mm));
+    }
     const double best = *std::min_element(cv_rms.begin(), cv_rms.end());
-    int chosen = top;
-    for (int d = 1; d <= top; ++d) {
+    const int tried = static_cast<int>(cv_rms.size());
+    int chosen = tried;
+    for (int d = 1; d <= tried; ++d) {
       if (cv_rms[static_cast<std::size_t>(d - 1)] <= (1.0 + kDegreeSelectionTolerance) * best) {
         chosen = d;
         break;
@@ -123,7 +146,7 @@ Result<std::unique_ptr<PolynomialModel>> PolynomialModel::fit(const FieldSamples
         ErrorCode::InvalidArgument,
         fmt::format("polynomial degree {} has {} basis functions but only {} samples were given", degree, m, n));
   }
-  const Volume volume = bounding_volume(samples.p_measured_em);
+  const Volume volume = supported_volume(samples.p_measured_em, options.support_cell_mm);
   const Eigen::Vector3d extent = volume.max_mm - volume.min_mm;
   for (int k = 0; k < 3; ++k) {
     if (!(extent(k) > 0.0)) {

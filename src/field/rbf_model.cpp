@@ -74,6 +74,10 @@ Result<std::unique_ptr<RbfModel>> RbfModel::fit(const FieldSamples& samples, con
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("rbf smoothing {} is not a finite value >= 0", options.smoothing));
   }
+  if (!std::isfinite(options.support_cell_mm) || options.support_cell_mm < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("rbf support cell {} mm is not a finite value >= 0", options.support_cell_mm));
+  }
   if (options.max_centres < 4) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("rbf max_centres {} is below 4 (the linear tail needs 4 points)", options.max_centres));
@@ -93,7 +97,7 @@ Result<std::unique_ptr<RbfModel>> RbfModel::fit(const FieldSamples& samples, con
   model->corrects_orientation_ = samples.has_orientation();
   model->smoothing_ = options.smoothing;
   model->samples_given_ = n;
-  model->volume_ = bounding_volume(samples.p_measured_em);
+  model->volume_ = supported_volume(samples.p_measured_em, options.support_cell_mm);
   const Eigen::Vector3d extent = model->volume_.max_mm - model->volume_.min_mm;
   const double half_scale = 0.5 * extent.maxCoeff();
   if (!(half_scale > 0.0)) {

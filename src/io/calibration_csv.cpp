@@ -71,7 +71,14 @@ constexpr std::array<const char*, 4> kOptRotation{"opt_qw", "opt_qx", "opt_qy", 
 
 }  // namespace
 
-Result<CalibrationPairs> calibration_pairs_from_table(const CsvTable& table, const std::vector<std::string>& sensors) {
+Result<CalibrationPairs> calibration_pairs_from_table(const CsvTable& table, const PairSelection& select) {
+  const std::vector<std::string>& sensors = select.sensors;
+  const bool by_time = std::isfinite(select.t_from_s) || std::isfinite(select.t_to_s);
+  const std::optional<std::size_t> t_col = table.column("t");
+  if (by_time && !t_col) {
+    return fail(ErrorCode::NotFound,
+                fmt::format("{}: rows are to be selected by time but the file has no 't' column", table.source_name()));
+  }
   auto em = require_columns(table, kEmPosition);
   if (!em) return std::unexpected(em.error());
   auto opt = require_columns(table, kOptPosition);
@@ -89,6 +96,11 @@ Result<CalibrationPairs> calibration_pairs_from_table(const CsvTable& table, con
   for (std::size_t r = 0; r < table.row_count(); ++r) {
     if (!sensors.empty() && std::find(sensors.begin(), sensors.end(), table.cell(r, *sensor_col)) == sensors.end()) {
       continue;
+    }
+    if (by_time) {
+      auto t = table.number(r, *t_col);
+      if (!t) return std::unexpected(t.error());
+      if (*t < select.t_from_s || *t > select.t_to_s) continue;
     }
     auto p_em = vector_at(table, r, *em);
     if (!p_em) return std::unexpected(p_em.error());
@@ -109,18 +121,17 @@ Result<CalibrationPairs> calibration_pairs_from_table(const CsvTable& table, con
   }
   if (pairs.size() == 0) {
     return fail(ErrorCode::InvalidArgument,
-                sensors.empty() ? fmt::format("{}: no calibration pairs", table.source_name())
-                                : fmt::format("{}: no rows for sensor(s) {}", table.source_name(),
-                                              fmt::join(sensors, ", ")));
+                fmt::format("{}: no calibration pairs{}{}", table.source_name(),
+                            sensors.empty() ? "" : fmt::format(" for sensor(s) {}", fmt::join(sensors, ", ")),
+                            by_time ? fmt::format(" with t in [{}, {}] s", select.t_from_s, select.t_to_s) : ""));
   }
   return pairs;
 }
 
-Result<CalibrationPairs> read_calibration_pairs(const std::filesystem::path& path,
-                                                const std::vector<std::string>& sensors) {
+Result<CalibrationPairs> read_calibration_pairs(const std::filesystem::path& path, const PairSelection& select) {
   auto table = CsvTable::read(path);
   if (!table) return std::unexpected(table.error());
-  return calibration_pairs_from_table(*table, sensors);
+  return calibration_pairs_from_table(*table, select);
 }
 
 Result<EmReadings> em_readings_from_table(const CsvTable& table) {

@@ -81,7 +81,9 @@ TEST(RotationOffset, RoundTripsThroughTheCorrection) {
 }
 
 TEST(VolumeCoverage, CountsOccupiedCells) {
-  const Volume v{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(50, 50, 50)};
+  Volume v;
+  v.min_mm = Eigen::Vector3d(0, 0, 0);
+  v.max_mm = Eigen::Vector3d(50, 50, 50);
   EXPECT_DOUBLE_EQ(volume_coverage({}, v), 0.0);
   EXPECT_DOUBLE_EQ(volume_coverage({Eigen::Vector3d(1, 1, 1), Eigen::Vector3d(2, 2, 2)}, v), 1.0 / 125.0);
   EXPECT_DOUBLE_EQ(volume_coverage({Eigen::Vector3d(1, 1, 1), Eigen::Vector3d(50, 50, 50)}, v), 2.0 / 125.0);

@@ -475,5 +475,135 @@ TEST(GridLutFromNodes, RoundTripsTheNodeArraysAndRefusesBadSizes) {
   EXPECT_TRUE(contains(flat.error().message, "1 node(s) along y")) << flat.error().message;
 }
 
+// --- filling missing nodes ----------------------------------------------------------------
+
+/// A jittered 5 x 5 x 5 grid with a nonlinear field and orientations, samples in node order
+/// (sample i + 5 (j + 5 k) is node (i, j, k)), from which nodes can be removed.
+class GridLutFill : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::mt19937_64 rng(60);
+    all = grid_samples(rng, GridSpec{}, wavy_field, wavy_rotation);
+    ASSERT_EQ(all.size(), 125u);
+  }
+  static std::size_t node(std::size_t i, std::size_t j, std::size_t k) { return i + 5 * (j + 5 * k); }
+  /// All samples but those of `removed` nodes.
+  [[nodiscard]] FieldSamples without(const std::vector<std::size_t>& removed) const {
+    FieldSamples s;
+    for (std::size_t m = 0; m < all.size(); ++m) {
+      if (std::find(removed.begin(), removed.end(), m) != removed.end()) continue;
+      s.p_measured_em.push_back(all.p_measured_em[m]);
+      s.p_reference_em.push_back(all.p_reference_em[m]);
+      s.q_measured_em.push_back(all.q_measured_em[m]);
+      s.q_reference_em.push_back(all.q_reference_em[m]);
+    }
+    return s;
+  }
+  /// Delta of the measured node `m` (eq. 2), by hand.
+  [[nodiscard]] Eigen::Vector3d delta(std::size_t m) const { return all.p_reference_em[m] - all.p_measured_em[m]; }
+  /// Rotation correction log(q_reference q_measured^-1) of the measured node `m`, by hand.
+  [[nodiscard]] Eigen::Vector3d rotation(std::size_t m) const {
+    const Eigen::Quaterniond q = all.q_reference_em[m] * all.q_measured_em[m].conjugate();
+    return Pose::from_quaternion(q, Eigen::Vector3d::Zero())->rotation_vector();
+  }
+  static GridLutOptions fill() {
+    GridLutOptions o;
+    o.fill_missing_nodes = true;
+    return o;
+  }
+  FieldSamples all;
+};
+
+TEST_F(GridLutFill, WithoutTheOptionAMissingNodeIsNotFoundAndNamed) {
+  const FieldSamples s = without({node(2, 3, 1)});
+  auto refused = fit_grid_lut(s);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().code, ErrorCode::NotFound);
+  EXPECT_TRUE(contains(refused.error().message, "grid node (2, 3, 1)")) << refused.error().message;
+  auto filled = fit_grid_lut(s, fill());
+  ASSERT_TRUE(filled) << filled.error().message;
+  EXPECT_EQ(filled->counts(), (GridCounts{5, 5, 5}));
+}
+
+TEST_F(GridLutFill, FullGridFillsNothing) {
+  auto lut = fit_grid_lut(all, fill());
+  ASSERT_TRUE(lut) << lut.error().message;
+  EXPECT_EQ(lut->filled_node_count(), 0u);
+  auto plain = fit_grid_lut(all);
+  ASSERT_TRUE(plain) << plain.error().message;
+  for (std::size_t m = 0; m < 125; ++m) EXPECT_EQ(lut->delta_em_mm()[m], plain->delta_em_mm()[m]);
+}
+
+TEST_F(GridLutFill, InteriorNodeGetsTheMeanOfItsSixNeighbours) {
+  const std::size_t hole = node(2, 3, 1);
+  auto lut = fit_grid_lut(without({hole}), fill());
+  ASSERT_TRUE(lut) << lut.error().message;
+  EXPECT_EQ(lut->filled_node_count(), 1u);
+  const std::array<std::size_t, 6> neighbours{node(1, 3, 1), node(3, 3, 1), node(2, 2, 1),
+                                              node(2, 4, 1), node(2, 3, 0), node(2, 3, 2)};
+  Eigen::Vector3d mean_delta = Eigen::Vector3d::Zero();
+  Eigen::Vector3d mean_rotation = Eigen::Vector3d::Zero();
+  for (const std::size_t m : neighbours) {
+    mean_delta += delta(m) / 6.0;
+    mean_rotation += rotation(m) / 6.0;
+  }
+  const std::size_t l = lut->node_index(2, 3, 1);
+  EXPECT_LT((lut->delta_em_mm()[l] - mean_delta).norm(), 1e-12);
+  EXPECT_LT((lut->rotation_correction_em_rad()[l] - mean_rotation).norm(), 1e-12);
+  // Its P_mag is its lattice position; a measured node keeps its own.
+  EXPECT_LT((lut->p_mag_em_mm()[l] - lut->node_position_em_mm(2, 3, 1)).norm(), 1e-12);
+  EXPECT_EQ(lut->p_mag_em_mm()[lut->node_index(1, 3, 1)], all.p_measured_em[node(1, 3, 1)]);
+  // The mean differs from what was measured there: the fill does not see the removed sample.
+  EXPECT_GT((lut->delta_em_mm()[l] - delta(hole)).norm(), 1e-3);
+}
+
+TEST_F(GridLutFill, CornerNodeGetsTheMeanOfItsThreeNeighbours) {
+  auto lut = fit_grid_lut(without({node(4, 0, 4)}), fill());
+  ASSERT_TRUE(lut) << lut.error().message;
+  EXPECT_EQ(lut->filled_node_count(), 1u);
+  EXPECT_EQ(lut->counts(), (GridCounts{5, 5, 5}));  // the corner still spans the box
+  const Eigen::Vector3d mean_delta = (delta(node(3, 0, 4)) + delta(node(4, 1, 4)) + delta(node(4, 0, 3))) / 3.0;
+  const Eigen::Vector3d mean_rotation =
+      (rotation(node(3, 0, 4)) + rotation(node(4, 1, 4)) + rotation(node(4, 0, 3))) / 3.0;
+  const std::size_t l = lut->node_index(4, 0, 4);
+  EXPECT_LT((lut->delta_em_mm()[l] - mean_delta).norm(), 1e-12);
+  EXPECT_LT((lut->rotation_correction_em_rad()[l] - mean_rotation).norm(), 1e-12);
+  EXPECT_LT((lut->p_mag_em_mm()[l] - lut->node_position_em_mm(4, 0, 4)).norm(), 1e-12);
+}
+
+TEST_F(GridLutFill, AdjacentHolesInOneRoundUseOnlyMeasuredNeighbours) {
+  // Both holes have measured neighbours, so both are filled in the first round, each from
+  // its five measured neighbours (a node filled in a round counts from the next round on).
+  auto lut = fit_grid_lut(without({node(2, 2, 2), node(3, 2, 2)}), fill());
+  ASSERT_TRUE(lut) << lut.error().message;
+  EXPECT_EQ(lut->filled_node_count(), 2u);
+  const Eigen::Vector3d first = (delta(node(1, 2, 2)) + delta(node(2, 1, 2)) + delta(node(2, 3, 2)) +
+                                 delta(node(2, 2, 1)) + delta(node(2, 2, 3))) / 5.0;
+  const Eigen::Vector3d second = (delta(node(4, 2, 2)) + delta(node(3, 1, 2)) + delta(node(3, 3, 2)) +
+                                  delta(node(3, 2, 1)) + delta(node(3, 2, 3))) / 5.0;
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(2, 2, 2)] - first).norm(), 1e-12);
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(3, 2, 2)] - second).norm(), 1e-12);
+}
+
+TEST_F(GridLutFill, NodeWithoutMeasuredNeighboursIsFilledInALaterRoundFromFilledOnes) {
+  // The corner (0, 0, 0) and its three neighbours are missing: the neighbours are filled
+  // first, from their measured neighbours, then the corner from their filled values.
+  auto lut = fit_grid_lut(without({node(0, 0, 0), node(1, 0, 0), node(0, 1, 0), node(0, 0, 1)}), fill());
+  ASSERT_TRUE(lut) << lut.error().message;
+  EXPECT_EQ(lut->filled_node_count(), 4u);
+  const Eigen::Vector3d x1 = (delta(node(2, 0, 0)) + delta(node(1, 1, 0)) + delta(node(1, 0, 1))) / 3.0;
+  const Eigen::Vector3d y1 = (delta(node(1, 1, 0)) + delta(node(0, 2, 0)) + delta(node(0, 1, 1))) / 3.0;
+  const Eigen::Vector3d z1 = (delta(node(1, 0, 1)) + delta(node(0, 1, 1)) + delta(node(0, 0, 2))) / 3.0;
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(1, 0, 0)] - x1).norm(), 1e-12);
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(0, 1, 0)] - y1).norm(), 1e-12);
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(0, 0, 1)] - z1).norm(), 1e-12);
+  EXPECT_LT((lut->delta_em_mm()[lut->node_index(0, 0, 0)] - (x1 + y1 + z1) / 3.0).norm(), 1e-12);
+  const Eigen::Vector3d rx1 = (rotation(node(2, 0, 0)) + rotation(node(1, 1, 0)) + rotation(node(1, 0, 1))) / 3.0;
+  const Eigen::Vector3d ry1 = (rotation(node(1, 1, 0)) + rotation(node(0, 2, 0)) + rotation(node(0, 1, 1))) / 3.0;
+  const Eigen::Vector3d rz1 = (rotation(node(1, 0, 1)) + rotation(node(0, 1, 1)) + rotation(node(0, 0, 2))) / 3.0;
+  EXPECT_LT((lut->rotation_correction_em_rad()[lut->node_index(0, 0, 0)] - (rx1 + ry1 + rz1) / 3.0).norm(), 1e-12);
+  EXPECT_LT((lut->p_mag_em_mm()[lut->node_index(0, 0, 0)] - lut->node_position_em_mm(0, 0, 0)).norm(), 1e-12);
+}
+
 }  // namespace
 }  // namespace hybridtrack::field

@@ -197,7 +197,7 @@ TEST_F(CalibrationCli, DamagedCalibrationFilesAreRefusedWithTheReason) {
   EXPECT_THAT(r.output, HasSubstr("not valid JSON"));
 
   std::string edited = good;
-  const std::size_t at = edited.find("\"volume_margin_mm\": 0");
+  const std::size_t at = edited.find("\"volume_margin_mm\": 5");
   ASSERT_NE(at, std::string::npos);
   edited.replace(at, 21, "\"volume_margin_mm\": 9");
   r = correct_with(edited);

@@ -14,6 +14,7 @@
 #include "hybridtrack/registration/point_registration.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "hybridtrack/sim/simulation_files.hpp"
+#include "paper_lab_output.hpp"
 
 namespace hybridtrack::sim {
 namespace {
@@ -55,7 +56,9 @@ class ScenarioRun : public ::testing::Test {
 };
 
 TEST_F(ScenarioRun, PaperLabReproducesThePapersRanges) {
-  const auto dir = run("paper-lab");
+  auto output = testing::paper_lab_output();
+  ASSERT_TRUE(output) << output.error().message;
+  const std::filesystem::path dir = *output;
   auto pairs = io::CsvTable::read(dir / "pairs.csv");
   ASSERT_TRUE(pairs) << pairs.error().message;
   const std::size_t sensor_col = *pairs->column("sensor");
@@ -141,7 +144,7 @@ TEST_F(ScenarioRun, PaperLabReproducesThePapersRanges) {
   EXPECT_LT(beyond_1mm, 95);
   EXPECT_GT(rod_error[50], 1.5);   // median
   EXPECT_LT(rod_error[90], 15.0);  // 90th percentile
-  std::filesystem::remove_all(dir);
+  // `dir` is shared with the other whole-scenario tests: left in place.
 }
 
 TEST_F(ScenarioRun, OrCaseOccludesAboutAThirdAndTiltsTheTable) {

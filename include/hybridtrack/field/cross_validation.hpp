@@ -46,6 +46,13 @@ class DescribesParameters {
 /// The axis-aligned bounding box of `points_em` (mm); an empty span gives a zero box.
 [[nodiscard]] Volume bounding_volume(const std::vector<Eigen::Vector3d>& points_em);
 
+/// The bounding box of `points_em` with a support mask of cubic cells of `cell_mm`
+/// (see `Volume`): a cell is supported when it or one of its 26 neighbours holds a point,
+/// so the model is trusted up to about one cell from its samples and not in the empty
+/// parts of the box. `cell_mm` <= 0 gives the bounding box alone. Masks are capped at
+/// 10^6 cells (the cell is enlarged to fit).
+[[nodiscard]] Volume supported_volume(const std::vector<Eigen::Vector3d>& points_em, double cell_mm);
+
 /// Share (0..1) of the cells of a `cells` x `cells` x `cells` subdivision of `volume` that hold
 /// at least one of `points_em`; points outside the volume count for nothing. A zero-width
 /// axis of the volume is treated as one slab of cells.
@@ -57,6 +64,17 @@ class DescribesParameters {
 /// platform), then position i of the shuffled order goes to fold i % folds. Fold sizes differ
 /// by at most one. Requires folds >= 1.
 [[nodiscard]] std::vector<int> cv_fold_assignment(std::size_t n, int folds, std::uint64_t seed);
+
+/// The fold of each point for spatially blocked cross-validation: space is cut into cubes
+/// of `block_mm` (from the componentwise minimum of the points), the occupied cubes are
+/// shuffled as `cv_fold_assignment(cubes, folds, seed)` does with samples, and every point
+/// takes its cube's fold. Holding out whole cubes measures how well a model predicts where
+/// it has no nearby samples, which per-sample folds on densely sampled sweeps do not: a
+/// held-out sample there always has training neighbours a fraction of a millimetre away.
+/// Requires block_mm > 0 and folds >= 1; `blocks` (optional) receives the cube count.
+[[nodiscard]] std::vector<int> cv_block_fold_assignment(const std::vector<Eigen::Vector3d>& points_em,
+                                                        double block_mm, int folds, std::uint64_t seed,
+                                                        std::size_t* blocks = nullptr);
 
 /// Fits a model to calibration samples, e.g. `fit_polynomial` with bound options.
 using FieldFitter = std::function<Result<std::unique_ptr<FieldModel>>(const FieldSamples&)>;
@@ -76,6 +94,7 @@ struct FitReport {
   double cv_max_mm = kNotComputed;                  ///< held-out error over all folds
   double cv_p95_mm = kNotComputed;                  ///< 95th percentile (nearest rank) of the held-out errors
   int folds = 0;                                    ///< k of the k-fold cross-validation
+  double cv_block_mm = 0.0;  ///< > 0: folds were spatial cubes of this size, 0: single samples
   double rotation_residual_rms_deg = kNotComputed;  ///< training rotation error; NaN without orientations
   double rotation_cv_rms_deg = kNotComputed;        ///< held-out rotation error; NaN without orientations
   double coverage = kNotComputed;  ///< share of the cells of a 5x5x5 subdivision of volume() holding a sample
@@ -88,12 +107,14 @@ struct FitReport {
 };
 
 /// k-fold cross-validation of `fit` on `samples`: the samples are split by
-/// `cv_fold_assignment(n, folds, seed)`, each fold is predicted by a model fitted on the other
+/// `cv_fold_assignment(n, folds, seed)` or, with `block_mm` > 0, by
+/// `cv_block_fold_assignment(p_measured, block_mm, folds, seed)`, each fold is predicted by a model fitted on the other
 /// k-1 folds, and a final model fitted on all samples gives the training residuals, the
 /// method, the parameters and the volume for the coverage. Fails on invalid samples (see
-/// `check_samples`), folds outside [2, n], an empty `fit`, or when any fit fails (the error
-/// says which fold).
+/// `check_samples`), folds outside [2, n], fewer occupied cubes than folds, a `block_mm`
+/// that is negative or not finite, an empty `fit`, or when any fit fails (the error says
+/// which fold).
 [[nodiscard]] Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed,
-                                               const FieldFitter& fit);
+                                               const FieldFitter& fit, double block_mm = 0.0);
 
 }  // namespace hybridtrack::field

@@ -8,7 +8,10 @@
 /// A model here provides Delta(p) (and, where supported, an orientation correction); the
 /// registration (R, T) lives beside it in the calibration.
 
+#include <algorithm>
+#include <array>
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
@@ -22,14 +25,44 @@
 
 namespace hybridtrack::field {
 
-/// An axis-aligned box in the EM frame (mm): the volume a model was calibrated for.
+/// The volume a model was calibrated for (EM frame, mm): an axis-aligned box and, for
+/// models fitted to scattered samples, a support mask over it. With the mask the box is
+/// divided into cubic cells of `cell_mm` from `min_mm` (`cells` per axis, the last ones
+/// reaching past `max_mm`), and a point counts as inside only when its cell is supported,
+/// i.e. holds a calibration sample or touches a cell that does (see `supported_volume`):
+/// a bounding box alone would claim the empty corners of a free-hand sweep.
 struct Volume {
   Eigen::Vector3d min_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d max_mm = Eigen::Vector3d::Zero();
+  double cell_mm = 0.0;                   ///< > 0 with a support mask, 0 for the box alone
+  std::array<std::size_t, 3> cells{};     ///< mask cells along x, y, z
+  std::vector<std::uint8_t> supported;    ///< 1 per supported cell, index i + n_x (j + n_y k)
 
-  /// True when `p_em` lies inside the box grown by `margin_mm` on every side.
+  /// True when `p_em` lies inside the box grown by `margin_mm` on every side and, with a
+  /// mask, the cell holding it (clamped into the box) is supported. NaN is outside.
   [[nodiscard]] bool contains(const Eigen::Vector3d& p_em, double margin_mm = 0.0) const {
-    return (p_em.array() >= min_mm.array() - margin_mm).all() && (p_em.array() <= max_mm.array() + margin_mm).all();
+    if (!((p_em.array() >= min_mm.array() - margin_mm).all() && (p_em.array() <= max_mm.array() + margin_mm).all())) {
+      return false;
+    }
+    if (supported.empty()) return true;
+    std::size_t index = 0;
+    std::size_t stride = 1;
+    for (int a = 0; a < 3; ++a) {
+      const std::size_t n = cells[static_cast<std::size_t>(a)];
+      const double u = (p_em(a) - min_mm(a)) / cell_mm;
+      const std::size_t c = u <= 0.0 ? 0 : std::min(static_cast<std::size_t>(u), n - 1);
+      index += c * stride;
+      stride *= n;
+    }
+    return supported[index] != 0;
+  }
+
+  /// Share of the mask's cells that are supported (1 without a mask).
+  [[nodiscard]] double supported_share() const {
+    if (supported.empty()) return 1.0;
+    std::size_t k = 0;
+    for (const std::uint8_t s : supported) k += s;
+    return static_cast<double>(k) / static_cast<double>(supported.size());
   }
 };
 

@@ -41,7 +41,14 @@ struct PolynomialOptions {
   /// normal equations (A = design matrix), so it does not depend on the sample count. >= 0.
   double lambda = 1e-6;
   int folds = 5;           ///< k of the degree-selection cross-validation (>= 2)
+  /// Spatial blocks of the degree-selection cross-validation (mm, see
+  /// `cv_block_fold_assignment`); 0: folds of single samples. Blocks keep a dense sweep
+  /// from hiding a degree that oscillates between its passes.
+  double cv_block_mm = 50.0;
   std::uint64_t seed = 1;  ///< seed of the degree-selection fold shuffle
+  /// Cell size of the support mask of `volume()` (mm, see `supported_volume`); 0: the
+  /// bounding box of the samples alone.
+  double support_cell_mm = 25.0;
 };
 
 /// Tensor-Chebyshev distortion model. Positions are mapped into [-1, 1]^3 by the bounding

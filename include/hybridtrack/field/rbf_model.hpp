@@ -27,6 +27,9 @@ struct RbfOptions {
   /// `RbfModel::centres()` and `parameters()` say so. The dense solve costs O(M^3) time and
   /// O(M^2) memory (3000 centres: 72 MB). >= 4.
   std::size_t max_centres = 3000;
+  /// Cell size of the support mask of `volume()` (mm, see `supported_volume`); 0: the
+  /// bounding box of the samples alone.
+  double support_cell_mm = 25.0;
 };
 
 /// Polyharmonic spline f(u) = sum_j w_j phi(|u - c_j|) + a_0 + a^T u per output component

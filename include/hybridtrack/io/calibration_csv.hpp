@@ -15,6 +15,7 @@
 #include <Eigen/Geometry>
 #include <cstddef>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -37,12 +38,19 @@ struct CalibrationPairs {
   [[nodiscard]] bool has_orientation() const { return !q_em.empty(); }
 };
 
-/// Reads calibration pairs. With a non-empty `sensors`, only rows whose `sensor` cell is
-/// one of them are kept (the file must have a `sensor` column). Fails on no rows left.
+/// Which rows of a pairs file to use.
+struct PairSelection {
+  std::vector<std::string> sensors;  ///< non-empty: only rows whose `sensor` cell is one of these
+  double t_from_s = -std::numeric_limits<double>::infinity();  ///< finite: only rows with t >= this
+  double t_to_s = std::numeric_limits<double>::infinity();     ///< finite: only rows with t <= this
+};
+
+/// Reads calibration pairs, keeping the rows `select` names (a sensor selection needs a
+/// `sensor` column, a time range a `t` column). Fails on no rows left.
 [[nodiscard]] Result<CalibrationPairs> read_calibration_pairs(const std::filesystem::path& path,
-                                                              const std::vector<std::string>& sensors = {});
+                                                              const PairSelection& select = {});
 [[nodiscard]] Result<CalibrationPairs> calibration_pairs_from_table(const CsvTable& table,
-                                                                    const std::vector<std::string>& sensors = {});
+                                                                    const PairSelection& select = {});
 
 /// EM readings to correct.
 struct EmReadings {
