@@ -57,11 +57,6 @@ std::string now_utc() {
   return fmt::format("{:%Y-%m-%dT%H:%M:%SZ}", std::chrono::floor<std::chrono::seconds>(std::chrono::system_clock::now()));
 }
 
-void print_matrix(const Pose& T) {
-  const Eigen::Matrix4d M = T.matrix();
-  for (int r = 0; r < 4; ++r) fmt::print("  {:12.6f} {:12.6f} {:12.6f} {:12.4f}\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
-}
-
 /// The fitter of `method`; `for_cv` lets a lattice fill the nodes a fold holds out.
 field::FieldFitter make_fitter(const CalibrateArgs& a, bool for_cv) {
   if (a.method == "nearest" || a.method == "trilinear") {

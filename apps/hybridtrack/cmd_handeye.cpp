@@ -31,11 +31,6 @@ struct HandEyeArgs {
   std::uint64_t seed = 1;
 };
 
-void print_matrix(const Pose& T) {
-  const Eigen::Matrix4d M = T.matrix();
-  for (int r = 0; r < 4; ++r) fmt::print("  {:12.6f} {:12.6f} {:12.6f} {:12.4f}\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
-}
-
 /// The paper's tool calibration as a baseline: position offset o only (no sensor orientation).
 struct Baseline {
   Eigen::Vector3d p_sensor_in_marker = Eigen::Vector3d::Zero();

@@ -23,11 +23,6 @@ struct RegisterArgs {
   std::uint64_t seed = 1;
 };
 
-void print_matrix(const Pose& T) {
-  const Eigen::Matrix4d M = T.matrix();
-  for (int r = 0; r < 4; ++r) fmt::print("  {:12.6f} {:12.6f} {:12.6f} {:12.4f}\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
-}
-
 int run_register(const RegisterArgs& args) {
   auto pairs = io::read_point_pairs_csv(args.pairs_path);
   if (!pairs) {

@@ -1,5 +1,6 @@
 #pragma once
-// JSON helpers shared by the subcommands: Eigen values as arrays, atomic file output.
+// Output helpers shared by the subcommands: Eigen values as JSON arrays, atomic JSON files,
+// a transform printed as a matrix.
 
 #include <filesystem>
 
@@ -15,6 +16,8 @@ namespace hybridtrack::app {
 nlohmann::json to_json_row_major(const Pose& T);
 /// A 3-vector as 3 numbers.
 nlohmann::json to_json(const Eigen::Vector3d& v);
+/// Prints a 4x4 transform to stdout, one row per line (rotation 6 decimals, mm 4).
+void print_matrix(const Pose& T);
 /// Writes `j` (pretty, 2-space indent) to `path` atomically.
 Result<void> write_json_file(const std::filesystem::path& path, const nlohmann::json& j);
 
