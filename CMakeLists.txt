@@ -25,6 +25,7 @@ add_subdirectory(src/core)
 add_subdirectory(src/registration)
 add_subdirectory(src/io)
 add_subdirectory(src/field)
+add_subdirectory(src/detection)
 add_subdirectory(src/sim)
 add_subdirectory(apps/hybridtrack)
 

@@ -38,6 +38,13 @@ hybridtrack_test(field_test
           field/em_corrector_test.cpp
   DEPS hybridtrack::field)
 
+hybridtrack_test(detection_test
+  SOURCES detection/allocation_probe.cpp
+          detection/pair_distance_detector_test.cpp detection/shape_detector_test.cpp
+          detection/optical_cross_check_detector_test.cpp detection/device_quality_detector_test.cpp
+          detection/temporal_detector_test.cpp detection/combined_detector_test.cpp
+  DEPS hybridtrack::detection hybridtrack::registration)
+
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
           io/pose_series_test.cpp io/calibration_csv_test.cpp

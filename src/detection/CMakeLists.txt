@@ -1,0 +1,14 @@
+find_package(Boost 1.74 REQUIRED)  # Boost.Math quantiles (header-only)
+
+hybridtrack_module(detection
+  SOURCES
+    combined_detector.cpp
+    noise_model.cpp
+    device_quality_detector.cpp
+    optical_cross_check_detector.cpp
+    pair_distance_detector.cpp
+    shape_detector.cpp
+    temporal_detector.cpp
+  DEPS
+    hybridtrack::core
+    Boost::headers)
