@@ -10,3 +10,7 @@ hybridtrack_set_warnings(sim_bench)
 add_executable(field_bench field_bench.cpp)
 target_link_libraries(field_bench PRIVATE hybridtrack::field benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(field_bench)
+
+add_executable(detection_bench detection_bench.cpp)
+target_link_libraries(detection_bench PRIVATE hybridtrack::detection benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(detection_bench)

@@ -174,10 +174,14 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
     scatter_body.noalias() += w * a * a.transpose();
     H.noalias() += w * a * b.transpose();
   }
-  const Eigen::Vector3d sv = spread_singular_values(scatter_body);
-  if (!(sv(0) > 0.0) || sv(1) < kMinRelativeSpread * sv(0)) {
-    for (std::size_t i = 0; i < count_; ++i) sigma2_mm2_[i] = kNaN;
-    return out;  // the valid sensors are collinear: the roll about their line is undetermined
+  // With every sensor valid the layout is the body's, checked in `create` (positive weights
+  // do not change the rank); a subset may be collinear.
+  if (n < count_) {
+    const Eigen::Vector3d sv = spread_singular_values(scatter_body);
+    if (!(sv(0) > 0.0) || sv(1) < kMinRelativeSpread * sv(0)) {
+      for (std::size_t i = 0; i < count_; ++i) sigma2_mm2_[i] = kNaN;
+      return out;  // the valid sensors are collinear: the roll about their line is undetermined
+    }
   }
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Matrix3d& U = svd.matrixU();

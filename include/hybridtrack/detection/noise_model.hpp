@@ -11,6 +11,17 @@
 
 namespace hybridtrack::detection {
 
+/// x^k, exact and fast for the small integer exponents the models use (2, 3, 4).
+[[nodiscard]] inline double range_power(double x, double k) {
+  if (k == 4.0) {
+    const double x2 = x * x;
+    return x2 * x2;
+  }
+  if (k == 3.0) return x * x * x;
+  if (k == 2.0) return x * x;
+  return std::pow(x, k);
+}
+
 /// Per-axis standard deviation of one EM reading, sigma(r) = max(floor, sigma_ref (r / r_ref)^k).
 struct NoiseModel {
   double sigma_ref_mm = 0.5 / 1.7320508075688772;  ///< per-axis sigma at `range_ref_mm` (0.5 mm RMS 3-D)
@@ -23,12 +34,12 @@ struct NoiseModel {
   /// Per-axis position sigma (mm) at `range_mm`; the floor for a NaN or non-positive range.
   [[nodiscard]] double sigma_mm(double range_mm) const {
     if (!(range_mm > 0.0)) return sigma_floor_mm;
-    return std::fmax(sigma_floor_mm, sigma_ref_mm * std::pow(range_mm / range_ref_mm, exponent));
+    return std::fmax(sigma_floor_mm, sigma_ref_mm * range_power(range_mm / range_ref_mm, exponent));
   }
   /// Per-axis orientation sigma (deg) at `range_mm`.
   [[nodiscard]] double orientation_sigma_deg(double range_mm) const {
     if (!(range_mm > 0.0)) return orientation_sigma_ref_deg;
-    return orientation_sigma_ref_deg * std::pow(range_mm / range_ref_mm, orientation_exponent);
+    return orientation_sigma_ref_deg * range_power(range_mm / range_ref_mm, orientation_exponent);
   }
 };
 
