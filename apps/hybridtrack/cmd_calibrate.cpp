@@ -183,13 +183,12 @@ int run_calibrate(const CalibrateArgs& a) {
     fmt::print(stderr, "error: {}: {} fit: {}\n", a.pairs_path, a.method, model.error().message);
     return kExitInputError;
   }
-  auto report = field::cross_validate(samples, a.folds, a.seed, make_fitter(a, true), a.cv_block_mm);
+  cal.model = std::shared_ptr<const field::FieldModel>(std::move(*model));
+  auto report = field::cross_validate(samples, a.folds, a.seed, make_fitter(a, true), a.cv_block_mm, cal.model.get());
   if (!report) {
     fmt::print(stderr, "error: {}: cross-validation: {}\n", a.pairs_path, report.error().message);
     return kExitInputError;
   }
-  // The report's training figures and parameters are those of the strict fit (same data).
-  cal.model = std::shared_ptr<const field::FieldModel>(std::move(*model));
   cal.fit = *report;
   cal.em_device = a.em_device;
   cal.optical_device = a.optical_device;

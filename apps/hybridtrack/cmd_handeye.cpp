@@ -55,9 +55,11 @@ Result<Baseline> paper_baseline(const io::HandEyePairs& pairs, const std::vector
   registration::OffsetSearchOptions options;
   options.initial_half_width_mm = 250.0;
   options.seed = seed;
-  for (b.rounds = 1; b.rounds <= 30; ++b.rounds) {
-    std::vector<Eigen::Vector3d> p_opt;
-    for (const Pose& a : A) p_opt.push_back(a * b.p_sensor_in_marker);
+  constexpr int kMaxRounds = 30;
+  std::vector<Eigen::Vector3d> p_opt(A.size());
+  for (int round = 1; round <= kMaxRounds; ++round) {
+    b.rounds = round;
+    for (std::size_t i = 0; i < A.size(); ++i) p_opt[i] = A[i] * b.p_sensor_in_marker;
     auto reg = registration::register_points(p_em, p_opt);
     if (!reg) return std::unexpected(reg.error());
     b.T_opt_em = reg->T_fixed_moving;
@@ -72,7 +74,6 @@ Result<Baseline> paper_baseline(const io::HandEyePairs& pairs, const std::vector
       break;
     }
   }
-  b.rounds = std::min(b.rounds, 30);
   return b;
 }
 

@@ -242,7 +242,7 @@ bool FitReport::usable() const {
 }
 
 Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed, const FieldFitter& fit,
-                                 double block_mm) {
+                                 double block_mm, const FieldModel* fitted_on_all) {
   if (Result<void> ok = check_samples(samples); !ok) return std::unexpected(ok.error());
   const std::size_t n = samples.size();
   if (folds < 2 || static_cast<std::size_t>(folds) > n) {
@@ -293,9 +293,13 @@ Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::ui
     }
   }
 
-  Result<std::unique_ptr<FieldModel>> full = fit(samples);
-  if (!full) return std::unexpected(full.error().with_context(fmt::format("fit on all {} samples", n)));
-  const FieldModel& model = **full;
+  std::unique_ptr<FieldModel> own;
+  if (fitted_on_all == nullptr) {
+    Result<std::unique_ptr<FieldModel>> full = fit(samples);
+    if (!full) return std::unexpected(full.error().with_context(fmt::format("fit on all {} samples", n)));
+    own = std::move(*full);
+  }
+  const FieldModel& model = fitted_on_all != nullptr ? *fitted_on_all : *own;
   std::vector<double> residual(n, 0.0);
   std::vector<double> residual_rotation;
   if (with_rotation) residual_rotation.assign(n, 0.0);

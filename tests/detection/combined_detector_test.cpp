@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -16,6 +18,7 @@
 
 namespace hybridtrack::detection {
 namespace {
+using hybridtrack::detection::testing::random_unit;
 
 /// A detector that returns whatever decision it is told to, and counts its calls.
 class Scripted final : public Detector {
@@ -180,12 +183,6 @@ TEST(CombinedDetector, RejectsBadSets) {
 
 RigidBody plate() {
   return RigidBody{"Plate", {"s0", "s1"}, {Eigen::Vector3d(-51.5, 0.0, 0.0), Eigen::Vector3d(51.5, 0.0, 0.0)}, {}};
-}
-
-Eigen::Vector3d random_unit(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Vector3d v(n(rng), n(rng), n(rng));
-  return v.normalized();
 }
 
 /// Stand-in for the simulator's distortion-free field-fit residual (~0.001 at 305 mm, r^3).

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 #include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
@@ -13,6 +15,9 @@
 
 namespace hybridtrack::detection {
 namespace {
+using hybridtrack::detection::testing::random_unit;
+
+using hybridtrack::detection::testing::binomial_tolerance;
 
 // --- Rigid-body Monte-Carlo helpers -------------------------------------------------------
 // The emitter is at the origin of the snapshot frame, so a sensor's range is its distance
@@ -27,12 +32,6 @@ RigidBody stylus() {
                    {"s0", "s1", "s2"},
                    {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(60.0, 0.0, 0.0), Eigen::Vector3d(20.0, 40.0, 10.0)},
                    {}};
-}
-
-Eigen::Vector3d random_unit(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Vector3d v(n(rng), n(rng), n(rng));
-  return v.normalized();
 }
 
 /// A uniformly random rotation with the body origin at `range_mm` from the emitter.
@@ -64,10 +63,6 @@ Pose optical_pose(const Pose& T_true, double optical_sigma_mm, std::mt19937_64& 
   std::normal_distribution<double> n(0.0, 1.0);
   const Eigen::Vector3d dt = optical_sigma_mm * Eigen::Vector3d(n(rng), n(rng), n(rng));
   return *Pose::from_quaternion(T_true.rotation(), T_true.translation() + dt);
-}
-
-double binomial_tolerance(double alpha, int samples) {
-  return 4.0 * std::sqrt(alpha * (1.0 - alpha) / static_cast<double>(samples));
 }
 
 /// Fraction of distortion-free snapshots that fire at one range.

@@ -14,13 +14,19 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 #include "allocation_probe.hpp"
 
 #include "hybridtrack/detection/quantiles.hpp"
 
-
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::random_rotation;
+using hybridtrack::detection::testing::random_unit;
+using hybridtrack::detection::testing::snapshot_of;
+using hybridtrack::detection::testing::binomial_tolerance;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -31,17 +37,6 @@ RigidBody plate() {
   body.sensors = {"s0", "s1"};
   body.p_sensor_in_body_mm = {Eigen::Vector3d(-20.0, 0.0, -5.0), Eigen::Vector3d(83.0, 0.0, -5.0)};
   return body;
-}
-
-Eigen::Quaterniond random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));  // uniform on SO(3)
-  return q.normalized();
-}
-
-Eigen::Vector3d random_unit(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  return Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized();
 }
 
 /// Exact readings of `body` placed at rotation q with its centroid at `centroid_frame`.
@@ -59,16 +54,6 @@ std::vector<SensorReading> rigid_readings(const RigidBody& body, const Eigen::Qu
     out.push_back(s);
   }
   return out;
-}
-
-BodySnapshot snapshot_of(const std::vector<SensorReading>& readings) {
-  BodySnapshot snap;
-  snap.sensors = readings;
-  return snap;
-}
-
-double binomial_tolerance(double alpha, int samples) {
-  return 4.0 * std::sqrt(alpha * (1.0 - alpha) / static_cast<double>(samples));
 }
 
 TEST(PairDistanceDetector, KnownDistanceComesFromTheGeometry) {

@@ -14,15 +14,21 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 #include "allocation_probe.hpp"
 
 #include "hybridtrack/detection/pair_distance_detector.hpp"
 #include "hybridtrack/detection/quantiles.hpp"
 #include "hybridtrack/registration/point_registration.hpp"
 
-
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::random_rotation;
+using hybridtrack::detection::testing::random_unit;
+using hybridtrack::detection::testing::snapshot_of;
+using hybridtrack::detection::testing::binomial_tolerance;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -51,17 +57,6 @@ RigidBody four_sensor_body() {
   body.p_sensor_in_body_mm = {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(90, 0, 0), Eigen::Vector3d(20, 70, 0),
                               Eigen::Vector3d(60, 40, 30)};
   return body;
-}
-
-Eigen::Quaterniond random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));  // uniform on SO(3)
-  return q.normalized();
-}
-
-Eigen::Vector3d random_unit(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  return Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized();
 }
 
 Eigen::Vector3d centroid_of(const RigidBody& body) {
@@ -98,16 +93,6 @@ std::vector<SensorReading> readings_of(const RigidBody& body, const Eigen::Quate
     out.push_back(s);
   }
   return out;
-}
-
-BodySnapshot snapshot_of(const std::vector<SensorReading>& readings) {
-  BodySnapshot snap;
-  snap.sensors = readings;
-  return snap;
-}
-
-double binomial_tolerance(double alpha, int samples) {
-  return 4.0 * std::sqrt(alpha * (1.0 - alpha) / static_cast<double>(samples));
 }
 
 double sidak(double alpha, int m) {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 #include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
@@ -13,6 +15,10 @@
 
 namespace hybridtrack::detection {
 namespace {
+using hybridtrack::detection::testing::random_unit;
+
+using hybridtrack::detection::testing::random_rotation;
+using hybridtrack::detection::testing::binomial_tolerance;
 
 // --- Helpers ---------------------------------------------------------------------------------
 // The emitter is at the origin of the snapshot frame: a sensor's range is its distance from it.
@@ -23,18 +29,6 @@ RigidBody plate() {  // the paper's plate: two sensors 103 mm apart
 
 RigidBody single() {
   return RigidBody{"Probe", {"s0"}, {Eigen::Vector3d::Zero()}, {}};
-}
-
-Eigen::Vector3d random_unit(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Vector3d v(n(rng), n(rng), n(rng));
-  return v.normalized();
-}
-
-Eigen::Quaterniond random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
-  return q.normalized();
 }
 
 /// Readings of `body` at pose (q, t_body): T * p_sensor_in_body + N(0, sigma(range)^2 I) per
@@ -70,10 +64,6 @@ std::unique_ptr<TemporalDetector> make(const RigidBody& body, const TemporalOpti
   auto r = TemporalDetector::create(body, options);
   EXPECT_TRUE(r) << r.error().message;
   return std::move(*r);
-}
-
-double binomial_tolerance(double alpha, int samples) {
-  return 4.0 * std::sqrt(alpha * (1.0 - alpha) / static_cast<double>(samples));
 }
 
 double k_chi3(double alpha) {

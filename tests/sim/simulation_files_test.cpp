@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/io/calibration_csv.hpp"
 #include "hybridtrack/io/csv_table.hpp"
 #include "hybridtrack/registration/hand_eye.hpp"
@@ -37,17 +38,6 @@ Pose pose(const io::CsvTable& t, std::size_t row, const std::string& prefix) {
   const Eigen::Quaterniond q(*t.number(row, *t.column(prefix + "qw")), *t.number(row, *t.column(prefix + "qx")),
                              *t.number(row, *t.column(prefix + "qy")), *t.number(row, *t.column(prefix + "qz")));
   return *Pose::from_quaternion(q, point(t, row, prefix), kTextRotationTolerance);
-}
-
-double percentile(std::vector<double> v, double p) {
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(p * static_cast<double>(v.size() - 1))];
-}
-
-double mean(const std::vector<double>& v) {
-  double s = 0.0;
-  for (const double x : v) s += x;
-  return s / static_cast<double>(v.size());
 }
 
 /// One paper-lab run shared by the tests of this suite; the world stays for its truth.
@@ -147,7 +137,7 @@ TEST_F(PaperLabFiles, HandEyeHasOneRowPerDwellAndSensorWithTheMarkerPose) {
     EXPECT_LT(*std::max_element(marker_error_deg[name].begin(), marker_error_deg[name].end()), 0.5) << name;
     // The EM reading is the sensor's pose, off by the device's (distorted) error only;
     // the plate.s1 sensor is 20.6 mm from its marker origin.
-    EXPECT_LT(mean(em_error_mm[name]), 8.0) << name;
+    EXPECT_LT(summarize(em_error_mm[name]).mean, 8.0) << name;
     EXPECT_LT(*std::max_element(em_error_mm[name].begin(), em_error_mm[name].end()), 15.0) << name;
   }
 }
@@ -223,7 +213,7 @@ TEST_F(PaperLabFiles, FreehandKeepsSlowMotionOutsideDwellsAndHolds) {
   // Outside the sweep the stylus only moves between grid nodes (the parked stylus, a hold,
   // gives no rows): a few slow rows at the ends of each move.
   EXPECT_LT(stylus_elsewhere, 125u * 10u);
-  EXPECT_LT(percentile(speed_error, 0.5), 2.5);
+  EXPECT_LT(percentile(speed_error, 50.0), 2.5);
 
   // The same reader as pairs.csv takes the file.
   auto pairs = io::read_calibration_pairs(dir_ / "freehand.csv", {.sensors = {"stylus"}});
@@ -258,9 +248,9 @@ TEST_F(PaperLabFiles, FreehandOpticalReferenceIsTheSensorPointAtTheSameInstant) 
   }
   ASSERT_GE(error_mm.size(), 3000u);
   // The optical noise of the stylus at the sensor point, about 1.4 m from the camera bar.
-  EXPECT_LT(mean(error_mm), 0.5);
-  EXPECT_LT(percentile(error_mm, 0.95), 1.0);
-  EXPECT_LT(percentile(error_deg, 0.95), 1.0);
+  EXPECT_LT(summarize(error_mm).mean, 0.5);
+  EXPECT_LT(percentile(error_mm, 95.0), 1.0);
+  EXPECT_LT(percentile(error_deg, 95.0), 1.0);
   // sqrt(vv) of ~900 mm/s and ~0.4 mm noise give a standard error of ~0.5 ms.
   ASSERT_GT(std::sqrt(vv), 400.0);
   const double tau_s = ev / vv;

@@ -113,8 +113,10 @@ struct FitReport {
 /// method, the parameters and the volume for the coverage. Fails on invalid samples (see
 /// `check_samples`), folds outside [2, n], fewer occupied cubes than folds, a `block_mm`
 /// that is negative or not finite, an empty `fit`, or when any fit fails (the error says
-/// which fold).
+/// which fold). `fitted_on_all`, when given, is the caller's model already fitted on all
+/// `samples` and is used for the training figures instead of fitting them once more.
 [[nodiscard]] Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed,
-                                               const FieldFitter& fit, double block_mm = 0.0);
+                                               const FieldFitter& fit, double block_mm = 0.0,
+                                               const FieldModel* fitted_on_all = nullptr);
 
 }  // namespace hybridtrack::field
