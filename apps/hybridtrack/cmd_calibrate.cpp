@@ -2,6 +2,7 @@
 // model (eqs. 2-3) from calibration pairs, with a cross-validated report, written as a
 // calibration file.
 #include <chrono>
+#include <cmath>
 #include <limits>
 #include <memory>
 #include <string>
@@ -12,15 +13,11 @@
 #include <fmt/ranges.h>
 
 #include "commands.hpp"
+#include "hybridtrack/field/calibrate.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
-#include "hybridtrack/field/cross_validation.hpp"
-#include "hybridtrack/field/grid_lut.hpp"
 #include "hybridtrack/field/polynomial_model.hpp"
-#include "hybridtrack/field/rbf_model.hpp"
 #include "hybridtrack/io/calibration_csv.hpp"
 #include "hybridtrack/io/text_file.hpp"
-#include "hybridtrack/registration/point_registration.hpp"
-#include "hybridtrack/registration/robust_registration.hpp"
 #include "json_output.hpp"
 
 namespace hybridtrack::app {
@@ -55,38 +52,6 @@ struct CalibrateArgs {
 
 std::string now_utc() {
   return fmt::format("{:%Y-%m-%dT%H:%M:%SZ}", std::chrono::floor<std::chrono::seconds>(std::chrono::system_clock::now()));
-}
-
-/// The fitter of `method`; `for_cv` lets a lattice fill the nodes a fold holds out.
-field::FieldFitter make_fitter(const CalibrateArgs& a, bool for_cv) {
-  if (a.method == "nearest" || a.method == "trilinear") {
-    const bool nearest = a.method == "nearest";
-    field::GridLutOptions o;
-    o.spacing_mm = a.grid_spacing_mm;
-    o.fill_missing_nodes = for_cv;
-    return [o, nearest](const field::FieldSamples& s) -> Result<std::unique_ptr<field::FieldModel>> {
-      auto lut = field::fit_grid_lut(s, o);
-      if (!lut) return std::unexpected(lut.error());
-      if (nearest) return std::make_unique<field::NearestNodeModel>(*lut);
-      return std::make_unique<field::TrilinearModel>(*lut);
-    };
-  }
-  if (a.method == "poly") {
-    field::PolynomialOptions o;
-    o.degree = a.degree;
-    o.max_degree = a.max_degree;
-    o.lambda = a.lambda;
-    o.folds = a.folds;
-    o.cv_block_mm = a.cv_block_mm;
-    o.seed = a.seed;
-    o.support_cell_mm = a.support_cell_mm;
-    return [o](const field::FieldSamples& s) { return field::fit_polynomial(s, o); };
-  }
-  field::RbfOptions o;
-  o.smoothing = a.smoothing;
-  o.max_centres = a.max_centres;
-  o.support_cell_mm = a.support_cell_mm;
-  return [o](const field::FieldSamples& s) { return field::fit_rbf(s, o); };
 }
 
 /// T_marker_sensor from a `hybridtrack handeye` report.
@@ -124,78 +89,37 @@ int run_calibrate(const CalibrateArgs& a) {
     return kExitInputError;
   }
 
-  // Registration of the EM frame into the optical frame (eq. 1).
-  field::Calibration cal;
-  cal.registration.pairs = pairs->size();
-  std::vector<bool> keep(pairs->size(), true);
-  if (a.robust) {
-    auto reg = registration::register_points_robust(pairs->p_em, pairs->p_opt);
-    if (!reg) {
-      fmt::print(stderr, "error: {}: registration: {}\n", a.pairs_path, reg.error().message);
-      return kExitInputError;
-    }
-    if (!reg->usable()) {
-      fmt::print(stderr, "error: {}: the robust registration is not usable ({} of {} pairs rejected)\n",
-                 a.pairs_path, reg->rejected.size(), pairs->size());
-      return kExitNotUsable;
-    }
-    cal.T_opt_em = reg->fit.T_fixed_moving;
-    cal.registration.method = "svd-robust";
-    cal.registration.rejected = reg->rejected;
-    cal.registration.fre_rms_mm = reg->fit.fre_rms_mm;
-    for (const std::size_t i : reg->rejected) keep[i] = false;
-    double max_residual = 0.0;
-    for (std::size_t i = 0; i < keep.size(); ++i)
-      if (keep[i]) max_residual = std::max(max_residual, reg->residuals_mm[i]);
-    cal.registration.fre_max_mm = max_residual;
-  } else {
-    auto reg = registration::register_points(pairs->p_em, pairs->p_opt);
-    if (!reg) {
-      fmt::print(stderr, "error: {}: registration: {}\n", a.pairs_path, reg.error().message);
-      return kExitInputError;
-    }
-    if (!reg->usable()) {
-      fmt::print(stderr, "error: {}: the registration is not usable (degenerate point layout)\n", a.pairs_path);
-      return kExitNotUsable;
-    }
-    cal.T_opt_em = reg->T_fixed_moving;
-    cal.registration.method = "svd";
-    cal.registration.fre_rms_mm = reg->fre_rms_mm;
-    cal.registration.fre_max_mm = *std::max_element(reg->residuals_mm.begin(), reg->residuals_mm.end());
-  }
-
-  // Training samples in the EM frame: p_ref = R^T (P_opt - T) (eq. 2).
-  const bool orientation = pairs->has_orientation() && !a.no_orientation;
-  const Pose T_em_opt = cal.T_opt_em.inverse();
-  field::FieldSamples samples;
-  for (std::size_t i = 0; i < pairs->size(); ++i) {
-    if (!keep[i]) continue;
-    samples.p_measured_em.push_back(pairs->p_em[i]);
-    samples.p_reference_em.push_back(T_em_opt * pairs->p_opt[i]);
-    if (orientation) {
-      samples.q_measured_em.push_back(pairs->q_em[i]);
-      samples.q_reference_em.push_back(T_em_opt.rotation() * pairs->q_opt[i]);
-    }
-  }
-
-  auto model = make_fitter(a, false)(samples);
-  if (!model) {
-    fmt::print(stderr, "error: {}: {} fit: {}\n", a.pairs_path, a.method, model.error().message);
+  // Registration (eq. 1), training samples (eq. 2), field-model fit and cross-validation.
+  field::CalibrateOptions options;
+  options.method = a.method;
+  options.grid_spacing_mm = a.grid_spacing_mm;
+  options.degree = a.degree;
+  options.max_degree = a.max_degree;
+  options.lambda = a.lambda;
+  options.smoothing = a.smoothing;
+  options.max_centres = a.max_centres;
+  options.folds = a.folds;
+  options.cv_block_mm = a.cv_block_mm;
+  options.seed = a.seed;
+  options.support_cell_mm = a.support_cell_mm;
+  options.volume_margin_mm = a.volume_margin_mm;
+  options.out_of_volume = *policy;
+  options.robust = a.robust;
+  options.orientation = !a.no_orientation;
+  auto result = field::calibrate(*pairs, options);
+  if (!result) {
+    fmt::print(stderr, "error: {}: {}\n", a.pairs_path, result.error().message);
     return kExitInputError;
   }
-  cal.model = std::shared_ptr<const field::FieldModel>(std::move(*model));
-  auto report = field::cross_validate(samples, a.folds, a.seed, make_fitter(a, true), a.cv_block_mm, cal.model.get());
-  if (!report) {
-    fmt::print(stderr, "error: {}: cross-validation: {}\n", a.pairs_path, report.error().message);
-    return kExitInputError;
+  if (!result->registration_usable) {
+    fmt::print(stderr, "error: {}: {}\n", a.pairs_path, result->degeneracy());
+    return kExitNotUsable;
   }
-  cal.fit = *report;
+  field::Calibration& cal = result->calibration;
   cal.em_device = a.em_device;
   cal.optical_device = a.optical_device;
   cal.created_utc = now_utc();
   cal.source = a.pairs_path;
-  cal.volume_margin_mm = a.volume_margin_mm;
-  cal.out_of_volume = *policy;
   if (!a.handeye_path.empty()) {
     auto X = read_handeye_offset(a.handeye_path);
     if (!X) {
@@ -234,8 +158,8 @@ int run_calibrate(const CalibrateArgs& a) {
              fmt_deg(cal.fit.rotation_cv_rms_deg));
   fmt::print("coverage:          {:.0f} % of a 5x5x5 subdivision of the volume holds a sample\n",
              100.0 * cal.fit.coverage);
-  if (!cal.fit.usable()) {
-    fmt::print(stderr, "error: the fit report is not usable (non-finite figures); no calibration written\n");
+  if (!result->usable()) {
+    fmt::print(stderr, "error: {}; no calibration written\n", result->degeneracy());
     return kExitNotUsable;
   }
   if (auto w = field::write_calibration_file(a.out_path, cal); !w) {

@@ -2,6 +2,7 @@ find_package(ZLIB REQUIRED)  # crc32 of calibration files
 
 hybridtrack_module(field
   SOURCES
+    calibrate.cpp
     calibration_file.cpp
     cross_validation.cpp
     em_corrector.cpp

@@ -6,5 +6,8 @@ hybridtrack_module(io
     plus_sequence.cpp
     point_pairs_csv.cpp
     pose_series.cpp
+    sensor_recording_csv.cpp
+    body_file.cpp
   DEPS
-    hybridtrack::core)
+    hybridtrack::core
+    nlohmann_json::nlohmann_json)
