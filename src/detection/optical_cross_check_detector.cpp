@@ -46,9 +46,17 @@ Result<std::unique_ptr<OpticalCrossCheckDetector>> OpticalCrossCheckDetector::cr
                 fmt::format("calibration_residual_mm {} must be finite and >= 0", options.calibration_residual_mm));
   }
 
+  if (!(options.smoothing > 0.0 && options.smoothing <= 1.0)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("smoothing {} is not in (0, 1]", options.smoothing));
+  }
+  if (!std::isfinite(options.max_gap_s) || !(options.max_gap_s > 0.0)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("max_gap_s {} must be finite and > 0", options.max_gap_s));
+  }
+
   std::vector<double> chi3_root_by_count;
   if (options.threshold.fixed == 0.0) {
-    const double alpha = options.threshold.false_alarm_rate;
+    // With a smoothed part the two parts share alpha (union bound).
+    const double alpha = options.threshold.false_alarm_rate / (options.smoothing < 1.0 ? 2.0 : 1.0);
     chi3_root_by_count.assign(n + 1, 0.0);
     for (std::size_t m = 1; m <= n; ++m) {
       const double alpha_m = -std::expm1(std::log1p(-alpha) / static_cast<double>(m));  // Sidak share
@@ -64,7 +72,12 @@ OpticalCrossCheckDetector::OpticalCrossCheckDetector(std::vector<Eigen::Vector3d
                                                      std::vector<double> chi3_root_by_count)
     : p_sensor_in_body_mm_(std::move(p_sensor_in_body_mm)),
       options_(options),
-      chi3_root_by_count_(std::move(chi3_root_by_count)) {}
+      chi3_root_by_count_(std::move(chi3_root_by_count)),
+      smoothed_(p_sensor_in_body_mm_.size()) {}
+
+void OpticalCrossCheckDetector::reset() {
+  for (Smoothed& s : smoothed_) s.active = false;
+}
 
 Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
   Decision d;
@@ -77,18 +90,19 @@ Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
   const bool fixed = options_.threshold.fixed > 0.0;
   const double k = fixed ? 0.0 : chi3_root_by_count_[valid];
   const double optical_var = options_.optical_sigma_mm * options_.optical_sigma_mm;
+  const bool smoothing = !fixed && options_.smoothing < 1.0;
+  const double lambda = options_.smoothing;
   double best_ratio = -1.0;
   double max_error = 0.0;
   for (std::size_t i = 0; i < snapshot.sensors.size(); ++i) {
     const SensorReading& r = snapshot.sensors[i];
     if (!usable(r)) continue;
     const Eigen::Vector3d p_predicted = T_opt_body * p_sensor_in_body_mm_[i];
-    const double error = (r.p_mm - p_predicted).norm();
+    const Eigen::Vector3d e = r.p_mm - p_predicted;
+    const double error = e.norm();
+    const double sigma_em = options_.noise.sigma_mm(r.range_mm);
     double threshold = options_.threshold.fixed;
-    if (!fixed) {
-      const double sigma_em = options_.noise.sigma_mm(r.range_mm);
-      threshold = k * std::sqrt(sigma_em * sigma_em + optical_var) + options_.calibration_residual_mm;
-    }
+    if (!fixed) threshold = k * std::sqrt(sigma_em * sigma_em + optical_var) + options_.calibration_residual_mm;
     const double ratio = error / threshold;  // threshold > 0: fixed > 0 or k, sigma_floor > 0
     if (ratio > best_ratio) {
       best_ratio = ratio;
@@ -96,6 +110,26 @@ Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
       d.threshold = threshold;
     }
     max_error = std::fmax(max_error, error);
+    if (smoothing) {
+      Smoothed& s = smoothed_[i];
+      if (!s.active || !(snapshot.t_s > s.t_s) || snapshot.t_s - s.t_s > options_.max_gap_s) {
+        s.active = true;
+        s.mean_mm = e;
+        s.variance_factor = 1.0;
+      } else {
+        s.mean_mm = (1.0 - lambda) * s.mean_mm + lambda * e;
+        s.variance_factor = (1.0 - lambda) * (1.0 - lambda) * s.variance_factor + lambda * lambda;
+      }
+      s.t_s = snapshot.t_s;
+      const double mean_error = s.mean_mm.norm();
+      const double mean_threshold =
+          k * std::sqrt(s.variance_factor * sigma_em * sigma_em + optical_var) + options_.calibration_residual_mm;
+      if (mean_error / mean_threshold > best_ratio) {
+        best_ratio = mean_error / mean_threshold;
+        d.statistic = mean_error;
+        d.threshold = mean_threshold;
+      }
+    }
   }
   d.evaluated = true;
   d.distorted = d.statistic > d.threshold;

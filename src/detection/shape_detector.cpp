@@ -6,6 +6,7 @@
 #include <utility>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <fmt/format.h>
@@ -14,6 +15,28 @@
 
 namespace hybridtrack::detection {
 namespace {
+
+/// The proper rotation R minimising sum_i w_i |b_i - R a_i|^2, given the weighted
+/// cross-covariance H = sum_i w_i a_i b_i^T (centred points): Kabsch/Umeyama, R = V D U^T for
+/// H = U S V^T with the reflection correction D. Computed without an iterative SVD: the
+/// eigenvectors v1, v2 of the two largest eigenvalues of H^T H (closed form), u_k = H v_k / s_k,
+/// and both bases completed right-handed (v3 = v1 x v2, u3 = u1 x u2), which makes
+/// R = sum_k v_k u_k^T exactly the reflection-corrected answer whatever the sign of det H,
+/// also when s3 = 0 (three sensors). Needs s2 > 0 (a non-collinear layout).
+Eigen::Matrix3d best_rotation(const Eigen::Matrix3d& H) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(H.transpose() * H);  // eigenvalues ascend
+  const Eigen::Vector3d v1 = eig.eigenvectors().col(2).normalized();
+  Eigen::Vector3d v2 = eig.eigenvectors().col(1);
+  v2 = (v2 - v2.dot(v1) * v1).normalized();
+  const Eigen::Vector3d u1 = (H * v1).normalized();
+  Eigen::Vector3d u2 = H * v2;
+  u2 = (u2 - u2.dot(u1) * u1).normalized();
+  Eigen::Matrix3d V, U;
+  V << v1, v2, v1.cross(v2);
+  U << u1, u2, u1.cross(u2);
+  return V * U.transpose();
+}
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -183,12 +206,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
       return out;  // the valid sensors are collinear: the roll about their line is undetermined
     }
   }
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Matrix3d& U = svd.matrixU();
-  const Eigen::Matrix3d& V = svd.matrixV();
-  Eigen::Vector3d d(1.0, 1.0, 1.0);
-  if ((V * U.transpose()).determinant() < 0.0) d(2) = -1.0;
-  const Eigen::Matrix3d R = V * d.asDiagonal() * U.transpose();
+  const Eigen::Matrix3d R = best_rotation(H);
   const Eigen::Vector3d t = c_frame - R * c_body;
   if (auto pose = Pose::from_rotation(R, t, 1e-6)) last_fit_ = *pose;
 

@@ -55,7 +55,10 @@ Result<std::unique_ptr<TemporalDetector>> TemporalDetector::create(const RigidBo
 
 TemporalDetector::TemporalDetector(std::size_t sensor_count, const TemporalOptions& options,
                                    std::vector<double> chi3_root_by_count)
-    : history_(sensor_count), options_(options), chi3_root_by_count_(std::move(chi3_root_by_count)) {}
+    : history_(sensor_count),
+      options_(options),
+      chi3_root_by_count_(std::move(chi3_root_by_count)),
+      speed_noise_k_(std::sqrt(chi_square_upper_quantile(3.0, kSpeedTestNoiseRate))) {}
 
 void TemporalDetector::reset() {
   for (History& h : history_) h.count = 0;
@@ -102,7 +105,8 @@ Decision TemporalDetector::evaluate(const BodySnapshot& snapshot) {
         d.threshold = threshold;
       }
       const double step = (r.p_mm - h.p_mm[0]).norm();
-      const double step_limit = options_.max_speed_mm_s * dt;  // +inf: ratio 0
+      const double step_limit =  // +inf: ratio 0
+          options_.max_speed_mm_s * dt + speed_noise_k_ * std::sqrt(sigma * sigma + h.sigma_mm[0] * h.sigma_mm[0]);
       const double step_ratio = step / step_limit;
       if (step_ratio > best_step_ratio) {
         best_step_ratio = step_ratio;

@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 #include <string>
@@ -391,6 +392,88 @@ TEST(OpticalCrossCheck, RejectsInvalidOptions) {
   RigidBody nan_body = plate();
   nan_body.p_sensor_in_body_mm[1].y() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_NE(message(nan_body, {}).find("sensor 1 ('s1') is not finite"), std::string::npos);
+}
+
+
+// --- The smoothed part ---------------------------------------------------------------------
+
+/// Fraction of snapshots that fire on a still plate at 305 mm whose sensor 0 carries a
+/// constant `bias_mm` error (0: distortion-free), over `samples` cycles at 144 Hz.
+double still_plate_alarm_rate(OpticalCrossCheckDetector& det, double bias_mm, int samples, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  const RigidBody body = plate();
+  const Pose T = *Pose::from_quaternion(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.0, 0.0, 305.0));
+  NoiseModel noise;
+  int fired = 0;
+  for (int s = 0; s < samples; ++s) {
+    auto readings = noisy_readings(body, T, noise, rng);
+    readings[0].p_mm.x() += bias_mm;
+    const BodySnapshot snap{s / 144.0, readings, optical_pose(T, 0.1, rng)};
+    fired += det.evaluate(snap).distorted ? 1 : 0;
+  }
+  return static_cast<double>(fired) / samples;
+}
+
+TEST(OpticalCrossCheck, SmoothingSeesASteadyBiasTheRawTestMostlyMisses) {
+  OpticalCrossCheckOptions raw;
+  raw.optical_sigma_mm = 0.1;
+  OpticalCrossCheckOptions smooth = raw;
+  smooth.smoothing = 0.2;
+  auto a = make(plate(), raw);
+  auto b = make(plate(), smooth);
+  const double raw_rate = still_plate_alarm_rate(*a, 1.0, 2000, 5);
+  const double smooth_rate = still_plate_alarm_rate(*b, 1.0, 2000, 5);
+  std::printf("[ measured ] 1.0 mm steady bias at 305 mm: raw %.4f, smoothed (lambda 0.2) %.4f\n", raw_rate,
+              smooth_rate);
+  EXPECT_LT(raw_rate, 0.5);
+  EXPECT_GT(smooth_rate, 0.95);
+}
+
+TEST(OpticalCrossCheck, SmoothingKeepsTheFalseAlarmRateAtMostAlpha) {
+  OpticalCrossCheckOptions o;
+  o.optical_sigma_mm = 0.1;
+  o.smoothing = 0.2;
+  auto det = make(plate(), o);
+  constexpr int kSamples = 40000;
+  const double rate = still_plate_alarm_rate(*det, 0.0, kSamples, 6);
+  std::printf("[ measured ] smoothed cross-check, still plate at 305 mm: false-alarm rate %.4f (alpha 0.01)\n", rate);
+  EXPECT_LE(rate, 0.01 + binomial_tolerance(0.01, kSamples));
+  EXPECT_GT(rate, 0.001);  // the test is not switched off
+}
+
+TEST(OpticalCrossCheck, SmoothedMeanStartsAgainAfterAGapAndAfterReset) {
+  OpticalCrossCheckOptions o;
+  o.smoothing = 0.2;
+  o.max_gap_s = 0.1;
+  auto det = make(plate(), o);
+  const Pose T = *Pose::from_quaternion(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.0, 0.0, 305.0));
+  auto biased = exact_readings(plate(), T);
+  biased[0].p_mm.x() += 1.2;  // below the raw threshold, above the settled smoothed one
+  const auto exact = exact_readings(plate(), T);
+  Decision d;
+  for (int s = 0; s < 60; ++s) d = det->evaluate(BodySnapshot{s / 144.0, biased, T});
+  EXPECT_TRUE(d.distorted) << d.statistic << " " << d.threshold;
+  const double settled = d.threshold;
+  // After a 0.2 s gap the mean starts from the new reading with f = 1: the raw threshold.
+  d = det->evaluate(BodySnapshot{60 / 144.0 + 0.2, exact, T});
+  EXPECT_FALSE(d.distorted);
+  EXPECT_GT(d.threshold, settled);
+  det->reset();
+  d = det->evaluate(BodySnapshot{1.0, biased, T});
+  EXPECT_FALSE(d.distorted) << "a single 1.2 mm error is within the raw threshold";
+}
+
+TEST(OpticalCrossCheck, RejectsSmoothingOutsideItsDomain) {
+  for (const double lambda : {0.0, -0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
+    OpticalCrossCheckOptions o;
+    o.smoothing = lambda;
+    auto r = OpticalCrossCheckDetector::create(plate(), o);
+    ASSERT_FALSE(r) << lambda;
+    EXPECT_NE(r.error().message.find("smoothing"), std::string::npos);
+  }
+  OpticalCrossCheckOptions o;
+  o.max_gap_s = 0.0;
+  EXPECT_FALSE(OpticalCrossCheckDetector::create(plate(), o));
 }
 
 }  // namespace

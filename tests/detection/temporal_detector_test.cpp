@@ -182,9 +182,12 @@ TEST(Temporal, ImpossibleSpeedFires) {
       ASSERT_TRUE(d.evaluated);
       const bool too_fast = speed > limit;
       EXPECT_EQ(d.distorted, too_fast) << speed << " " << limit;
-      if (too_fast) {  // the speed test leads: step and max_speed * dt
+      if (too_fast) {  // the speed test leads: step, and max_speed * dt + the two readings' noise step
+        const double s1 = o.noise.sigma_mm(Eigen::Vector3d(speed * 0.025, 150.0, 0.0).norm());
+        const double s2 = o.noise.sigma_mm(Eigen::Vector3d(speed * 0.05, 150.0, 0.0).norm());
+        const double allowance = std::sqrt(chi_square_upper_quantile(3.0, kSpeedTestNoiseRate) * (s1 * s1 + s2 * s2));
         EXPECT_NEAR(d.statistic, speed * 0.025, 1e-9);
-        EXPECT_NEAR(d.threshold, limit * 0.025, 1e-9);
+        EXPECT_NEAR(d.threshold, limit * 0.025 + allowance, 1e-9);
       } else {  // the prediction test is reported: error 0
         EXPECT_NEAR(d.statistic, 0.0, 1e-9);
         EXPECT_GT(d.threshold, 0.0);

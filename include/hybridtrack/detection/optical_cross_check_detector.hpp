@@ -27,6 +27,11 @@ struct OpticalCrossCheckOptions {
   /// field correction and registration that brought the readings into the optical frame
   /// (what remains on distortion-free data). 0: the calibration is taken as exact.
   double calibration_residual_mm = 0.0;
+  /// Weight lambda in (0, 1] of the smoothed part (an exponentially weighted mean of each
+  /// sensor's error vector); 1: no smoothed part, every snapshot judged on its own.
+  double smoothing = 1.0;
+  /// The smoothed part starts again after a gap longer than this (s), finite and > 0.
+  double max_gap_s = 0.1;
 };
 
 /// Compares each valid EM reading with the optical prediction.
@@ -46,10 +51,25 @@ struct OpticalCrossCheckOptions {
 /// sets of one Gaussian vector: Royen's Gaussian correlation inequality). Fixed mode:
 /// t_i = `ThresholdPolicy::fixed` for every sensor.
 /// The detector fires when some e_i > t_i. `statistic` and `threshold` are e_k and t_k of
-/// the sensor k with the largest e_i / t_i, so `distorted == statistic > threshold` (in
-/// fixed mode k is the sensor with the largest error). `error_estimate_mm` is the largest
+/// the sensor k with the largest e_i / t_i (or |m_k| and its threshold when the smoothed
+/// part's ratio is the largest, below), so `distorted == statistic > threshold` (in fixed
+/// mode k is the sensor with the largest error). `error_estimate_mm` is the largest
 /// e_i over the valid sensors: the measured distortion, which can exceed `statistic` when
 /// the sensors' thresholds differ.
+///
+/// Smoothed part (`smoothing` lambda < 1; not in fixed mode). A distorter bends the field
+/// for many cycles, the noise changes every cycle: per sensor the mean
+/// m_i <- (1 - lambda) m_i + lambda (x_i - predicted_i) (started at the first error vector)
+/// keeps the bias and shrinks the EM noise's variance by f_i, f <- (1 - lambda)^2 f +
+/// lambda^2 from f = 1 (to lambda / (2 - lambda), 0.11 at lambda = 0.2). It fires when
+/// |m_i| > sqrt(chi2_{1-alpha'}(3)) sqrt(f_i sigma_em(range_i)^2 + optical_sigma_mm^2) +
+/// calibration_residual_mm. The optical part of the variance is not shrunk (the optical
+/// frames are fewer than the EM cycles and interpolated: its true share is smaller, so
+/// the threshold is conservative). The two parts share alpha (alpha / 2 each, a union
+/// bound); the raw part still answers at once when a large error appears, the smoothed
+/// part sees smaller steady ones (about 1 mm instead of 1.7 mm at 305 mm). The mean starts
+/// again after a gap (no optical pose or no valid reading of that sensor for longer than
+/// max_gap_s, or a time that does not increase) and after `reset()`.
 ///
 /// Not evaluated without an optical pose, without a valid sensor (valid and finite
 /// position), or when the snapshot's sensor count differs from the body's. A valid reading
@@ -65,10 +85,21 @@ class OpticalCrossCheckDetector final : public Detector {
   [[nodiscard]] std::string_view name() const override { return "optical-cross-check"; }
   /// "mm".
   [[nodiscard]] std::string_view unit() const override { return "mm"; }
-  /// Judges one snapshot (optical frame); allocation-free.
+  /// Judges one snapshot (optical frame); allocation-free. Snapshots must come in time
+  /// order when smoothing.
   [[nodiscard]] Decision evaluate(const BodySnapshot& snapshot) override;
+  /// Forgets the smoothed means.
+  void reset() override;
 
  private:
+  /// The smoothed error of one sensor.
+  struct Smoothed {
+    bool active = false;
+    double t_s = 0.0;                               ///< time of the last update
+    Eigen::Vector3d mean_mm = Eigen::Vector3d::Zero();  ///< m_i (mm)
+    double variance_factor = 1.0;                   ///< f_i
+  };
+
   OpticalCrossCheckDetector(std::vector<Eigen::Vector3d> p_sensor_in_body_mm, const OpticalCrossCheckOptions& options,
                             std::vector<double> chi3_root_by_count);
 
@@ -76,6 +107,7 @@ class OpticalCrossCheckDetector final : public Detector {
   OpticalCrossCheckOptions options_;
   /// sqrt(chi2_{1-alpha'}(3)) for m = index valid sensors (index 0 unused; empty in fixed mode).
   std::vector<double> chi3_root_by_count_;
+  std::vector<Smoothed> smoothed_;  ///< per sensor; sized in the factory
 };
 
 }  // namespace hybridtrack::detection

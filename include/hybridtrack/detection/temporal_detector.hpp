@@ -19,6 +19,10 @@
 
 namespace hybridtrack::detection {
 
+/// The speed test's noise allowance is the step that two distortion-free readings' noise
+/// exceeds with this probability (per sensor and snapshot).
+inline constexpr double kSpeedTestNoiseRate = 1e-5;
+
 /// Settings of `TemporalDetector`.
 struct TemporalOptions {
   NoiseModel noise;           ///< EM jitter per axis as a function of range (mm)
@@ -55,10 +59,12 @@ struct TemporalOptions {
 /// so a distortion-free snapshot fires with probability alpha when A = 0 and the path has
 /// constant velocity, and at most alpha for any path within A (e <= |noise| + b).
 /// Fixed mode: t_i = `ThresholdPolicy::fixed` (mm).
-/// Speed. A sensor whose step |x - x1| exceeds max_speed_mm_s * dt fires too, in both
-/// modes. This physical limit is outside the alpha budget: keep it well above the tool's
-/// speed plus the speed noise alone implies, about 3 sqrt(sigma^2 + sigma_1^2) / dt (~50 mm/s
-/// at 305 mm and 40 Hz, ~230 mm/s at 450 mm).
+/// Speed. A sensor whose step |x - x1| exceeds max_speed_mm_s * dt + s_i fires too, in both
+/// modes, where s_i = sqrt(chi2_{1-q}(3)) sqrt(sigma^2 + sigma_1^2) is the step the two readings'
+/// noise reaches with probability q = `kSpeedTestNoiseRate` (5.1 sigma): a sensor slower than
+/// the limit fires this test with probability at most q, which adds at most q per sensor to
+/// the rate above. Without the allowance far readings would fire it on noise alone (at 600 mm
+/// and 144 Hz the step noise is about 12 mm, the limit's 1000 mm/s 7 mm).
 ///
 /// Decision: the detector fires when some sensor fails either test. `statistic` and
 /// `threshold` are e_k and t_k of the sensor k with the largest e_i / t_i, except when only
@@ -109,6 +115,7 @@ class TemporalDetector final : public Detector {
   TemporalOptions options_;
   /// sqrt(chi2_{1-alpha'}(3)) for m = index sensors tested (index 0 unused; empty in fixed mode).
   std::vector<double> chi3_root_by_count_;
+  double speed_noise_k_;  ///< sqrt(chi2_{1-kSpeedTestNoiseRate}(3))
 };
 
 }  // namespace hybridtrack::detection
