@@ -27,6 +27,7 @@ add_subdirectory(src/io)
 add_subdirectory(src/field)
 add_subdirectory(src/detection)
 add_subdirectory(src/sim)
+add_subdirectory(src/experiments)
 add_subdirectory(apps/hybridtrack)
 
 if(HYBRIDTRACK_BUILD_TESTS)

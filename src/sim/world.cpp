@@ -144,6 +144,12 @@ void SimulatedWorld::em_cycle(double t_s, std::vector<EmReading>& out) {
   }
 }
 
+std::optional<Pose> SimulatedWorld::noise_free_reading(const Pose& T_em_sensor_true) const {
+  const auto solved = solve_pose(subtract_background(measure_raw_cycle(emitter_, environment_, T_em_sensor_true)), solver_);
+  if (!solved || !solved->usable()) return std::nullopt;
+  return solved->T_emitter_sensor;
+}
+
 void SimulatedWorld::optical_frame(double t_s, std::vector<OpticalReading>& out) {
   const Pose T_opt_world = scene_.T_world_opt.inverse();
   for (std::size_t k = 0; k < scene_.occluders.size(); ++k) {

@@ -11,6 +11,7 @@
 /// sensor is within range.
 
 #include <cstddef>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -86,6 +87,13 @@ class SimulatedWorld {
   [[nodiscard]] const EmEnvironment& environment() const { return environment_; }
   /// Updates `environment()` to time `t_s` (done by `em_cycle`; exposed for analysis).
   void update_environment(double t_s);
+
+  /// Truth for analysis: the pose the EM device would report for a sensor at
+  /// `T_em_sensor_true` in the current `environment()` without measurement noise, i.e. the
+  /// true pose plus the systematic error of the coil errors and the distorters (EM frame,
+  /// mm). Empty when the device could not form a pose there. Deterministic; does not touch
+  /// the noise generators.
+  [[nodiscard]] std::optional<Pose> noise_free_reading(const Pose& T_em_sensor_true) const;
 
  private:
   SimulatedWorld(Scene scene, OpticalTracker optical);

@@ -1,0 +1,9 @@
+hybridtrack_module(experiments
+  SOURCES
+    detection_experiment.cpp
+    detection_metrics.cpp
+  DEPS
+    hybridtrack::core
+    hybridtrack::detection
+    hybridtrack::field
+    hybridtrack::sim)
