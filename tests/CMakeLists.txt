@@ -35,7 +35,7 @@ hybridtrack_test(registration_test
 hybridtrack_test(field_test
   SOURCES field/grid_lut_test.cpp field/polynomial_model_test.cpp field/rbf_model_test.cpp
           field/cross_validation_test.cpp field/model_json_test.cpp field/calibration_file_test.cpp
-          field/em_corrector_test.cpp
+          field/em_corrector_test.cpp field/calibrate_test.cpp
   DEPS hybridtrack::field)
 
 hybridtrack_test(detection_test
@@ -47,11 +47,12 @@ hybridtrack_test(detection_test
 
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
-          io/pose_series_test.cpp io/calibration_csv_test.cpp
+          io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp
+          io/body_file_test.cpp
   DEPS hybridtrack::io)
 
 hybridtrack_test(cli_test
-  SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp
+  SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
   DEPS hybridtrack::io nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
 add_dependencies(cli_test hybridtrack)
@@ -74,3 +75,22 @@ hybridtrack_test(scenario_test
   DEPS hybridtrack::sim hybridtrack::io hybridtrack::registration
   PROPERTIES FIXTURES_REQUIRED paper_lab ENVIRONMENT HYBRIDTRACK_PAPER_LAB_DIR=${HYBRIDTRACK_PAPER_LAB_DIR})
 add_dependencies(scenario_test hybridtrack)
+
+# The detection experiments of `paper-lab` (the paper's Table 2, Figs. 5-6) and `or-case`
+# (the issue's targets): one `hybridtrack detect` run each (about 20-30 s in release),
+# written by fixtures and checked by detection_scenario_test.
+set(HYBRIDTRACK_DETECT_DIR "${CMAKE_CURRENT_BINARY_DIR}/detect-runs")
+add_test(NAME paper_lab_detection
+  COMMAND hybridtrack detect --scenario paper-lab --out ${HYBRIDTRACK_DETECT_DIR}/paper-lab --quiet)
+add_test(NAME or_case_detection
+  COMMAND hybridtrack detect --scenario or-case --out ${HYBRIDTRACK_DETECT_DIR}/or-case --quiet)
+set_tests_properties(paper_lab_detection or_case_detection PROPERTIES FIXTURES_SETUP detection_runs TIMEOUT 600)
+hybridtrack_test(detection_scenario_test
+  SOURCES integration/detection_scenario_test.cpp
+  DEPS nlohmann_json::nlohmann_json
+  PROPERTIES FIXTURES_REQUIRED detection_runs ENVIRONMENT HYBRIDTRACK_DETECT_DIR=${HYBRIDTRACK_DETECT_DIR})
+add_dependencies(detection_scenario_test hybridtrack)
+
+hybridtrack_test(experiments_test
+  SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
+  DEPS hybridtrack::experiments)

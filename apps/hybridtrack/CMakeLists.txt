@@ -1,6 +1,9 @@
 add_executable(hybridtrack
   cmd_calibrate.cpp
   cmd_correct.cpp
+  cmd_detect.cpp
+  cmd_detect_recording.cpp
+  detect_report.cpp
   cmd_evaluate.cpp
   cmd_handeye.cpp
   cmd_pivot.cpp
@@ -17,6 +20,8 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::field
   hybridtrack::io
   hybridtrack::sim
+  hybridtrack::detection
+  hybridtrack::experiments
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   fmt::fmt)
