@@ -91,7 +91,7 @@ nlohmann::json performance_group(const DetectionExperiment& e, std::size_t body,
 void append_roc(std::string& csv, const DetectionExperiment& e, std::size_t body, const std::string& name,
                 const std::function<float(const DetectionRecord&)>& score) {
   const auto sets = experiments::score_sets(
-      e.records, [body](const DetectionRecord& r) { return r.body == body; }, score);
+      e.records, [body](const DetectionRecord& r) { return r.body == body && !r.emitter_moved; }, score);
   for (const experiments::RocPoint& p : experiments::roc_curve(sets, kRocRates)) {
     fmt::format_to(std::back_inserter(csv), "{},{},{:.6g},{:.6f},{},{}\n", e.bodies[body].body.name, name, p.scale,
                    p.false_alarm_rate, std::isfinite(p.detection_1mm) ? fmt::format("{:.6f}", p.detection_1mm) : "",
@@ -331,6 +331,10 @@ std::string detect_report_markdown(const nlohmann::json& report) {
   md += "## Detectors, every EM cycle\n\n";
   for (const auto& g : report["performance"]) {
     fmt::format_to(out, "### {} ({})\n\n", g["body"].get<std::string>(), g["group"].get<std::string>());
+    if (g["detectors"].empty() || g["detectors"][0]["evaluated"]["total"].get<std::size_t>() == 0) {
+      md += "No cycle with a judged reading (every reading invalid or outside the calibrated volume).\n\n";
+      continue;
+    }
     md += "| detector | judged | false alarms | errors > 1 mm detected | errors > 2 mm detected | alarms at <= 1 mm | "
           "missed > 2 mm | largest missed (mm) |\n|---|---|---|---|---|---|---|---|\n";
     for (const auto& d : g["detectors"]) {

@@ -1,6 +1,7 @@
 // End-to-end tests of `hybridtrack detect --in`: constructed recordings with known
 // distortions, a real NDI Aurora recording with injected faults, and bad input.
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -215,6 +216,8 @@ TEST_F(DetectCli, RealAuroraRecordingStaysQuietAndInjectedFaultsFire) {
     const bool fault = f >= 100 && f < 110;
     if (rows[static_cast<std::size_t>(f)].distorted) (fault ? fault_hits : clean_alarms)++;
   }
+  std::printf("[ measured ] Aurora a-d pair: %d alarms in %d clean frames, %d of %d injected faults\n", clean_alarms,
+              frames - injected, fault_hits, injected);
   EXPECT_EQ(fault_hits, injected);
   EXPECT_LE(clean_alarms, 2) << "of " << frames - injected << " real frames";
 }
