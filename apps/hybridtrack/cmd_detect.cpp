@@ -6,17 +6,17 @@
 //     the paper's two-sensor check and compared with the truth (docs/detection.md).
 //   --in: the same detectors on a recording of several EM sensors on one rigid body
 //     (cmd_detect_recording.cpp).
+#include <fmt/core.h>
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <chrono>
-#include <unordered_map>
 #include <cmath>
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
-
-#include <fmt/core.h>
-#include <fmt/ranges.h>
 
 #include "commands.hpp"
 #include "detect_args.hpp"
@@ -33,7 +33,9 @@
 
 namespace hybridtrack::app {
 
-nlohmann::json number_or_null_json(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+nlohmann::json number_or_null_json(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
 
 namespace {
 
@@ -127,8 +129,10 @@ int run_detect_scenario(const DetectArgs& a) {
   const double duration = calibration_world->scene().duration_s;
   const double t_calibrated = a.calibrate_until_s ? *a.calibrate_until_s : std::min(t_change, duration);
   if (a.calibrate_until_s && *a.calibrate_until_s > t_change) {
-    fmt::print(stderr, "warning: --calibrate-until {} s is after the environment first changes ({:.2f} s): the "
-               "calibration sees the changed environment\n", *a.calibrate_until_s, t_change);
+    fmt::print(stderr,
+               "warning: --calibrate-until {} s is after the environment first changes ({:.2f} s): the "
+               "calibration sees the changed environment\n",
+               *a.calibrate_until_s, t_change);
   }
 
   experiments::DetectionExperimentOptions options;
@@ -156,8 +160,10 @@ int run_detect_scenario(const DetectArgs& a) {
     calibration_source = a.calibration_path;
   } else {
     if (!(t_calibrated > 1.0)) {
-      fmt::print(stderr, "error: {}: the environment changes at {:.2f} s, too early for a calibration run; give "
-                 "--calibration or --calibrate-until\n", a.scenario, t_change);
+      fmt::print(stderr,
+                 "error: {}: the environment changes at {:.2f} s, too early for a calibration run; give "
+                 "--calibration or --calibrate-until\n",
+                 a.scenario, t_change);
       return kExitInputError;
     }
     sim::SimulationFileOptions sim_options;
@@ -295,11 +301,13 @@ int run_detect_scenario(const DetectArgs& a) {
 
 void add_detect_command(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<DetectArgs>();
-  CLI::App* cmd = app.add_subcommand("detect", "EM distortion detection: the paper's two-sensor check (eq. 4) and "
-                                               "detectors beyond it, on a simulated scenario or a recording");
-  auto* scenario = cmd->add_option("--scenario", a->scenario,
-                                   "Built-in scenario (" + fmt::format("{}", fmt::join(sim::builtin_scenario_names(), ", ")) +
-                                       ") or a scene file: the experiment against the simulator's truth");
+  CLI::App* cmd = app.add_subcommand("detect",
+                                     "EM distortion detection: the paper's two-sensor check (eq. 4) and "
+                                     "detectors beyond it, on a simulated scenario or a recording");
+  auto* scenario =
+      cmd->add_option("--scenario", a->scenario,
+                      "Built-in scenario (" + fmt::format("{}", fmt::join(sim::builtin_scenario_names(), ", ")) +
+                          ") or a scene file: the experiment against the simulator's truth");
   auto* in = cmd->add_option("--in", a->in_path, "Recording CSV: t,sensor,x,y,z[,qw,qx,qy,qz][,quality] (mm)");
   scenario->excludes(in);
   cmd->add_option("--body", a->body_path, "--in: body file (JSON) with the sensors' positions or one pair distance")

@@ -1,17 +1,17 @@
 // `hybridtrack detect --in FILE.csv --body BODY.json --out DIR`: the distortion detectors on
 // a recording of several EM sensors on one rigid body, made elsewhere (docs/detection.md).
 // Output: detections.csv (one row per time) and summary.json.
-#include <algorithm>
-#include <cmath>
-#include <limits>
-#include <optional>
-#include <iterator>
-#include <memory>
-#include <string>
-#include <vector>
-
 #include <fmt/core.h>
 #include <fmt/ranges.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
 
 #include "commands.hpp"
 #include "detect_args.hpp"
@@ -34,7 +34,9 @@ bool wanted(const DetectArgs& a, std::string_view name) {
   return a.detectors.empty() || std::find(a.detectors.begin(), a.detectors.end(), name) != a.detectors.end();
 }
 
-std::string number_cell(double v) { return std::isfinite(v) ? fmt::format("{:.5f}", v) : ""; }
+std::string number_cell(double v) {
+  return std::isfinite(v) ? fmt::format("{:.5f}", v) : "";
+}
 
 }  // namespace
 
@@ -50,8 +52,9 @@ int run_detect_recording(const DetectArgs& a) {
     return kExitInputError;
   }
   if (std::find(a.detectors.begin(), a.detectors.end(), "optical-cross-check") != a.detectors.end()) {
-    fmt::print(stderr, "error: --detectors: optical-cross-check needs optical poses, which a recording of EM sensors "
-                       "does not have\n");
+    fmt::print(stderr,
+               "error: --detectors: optical-cross-check needs optical poses, which a recording of EM sensors "
+               "does not have\n");
     return kExitUsage;
   }
 
@@ -229,22 +232,22 @@ int run_detect_recording(const DetectArgs& a) {
   }
   fmt::print("  {:<16} judged {:>7}, alarms {:>7}\n", "combined", frames_judged, frames_distorted);
   if (outside > 0) fmt::print("  {} readings outside the calibrated volume were not judged\n", outside);
-  nlohmann::json summary = {{"input", a.in_path},
-                            {"body", body.name},
-                            {"sensors", body.sensors},
-                            {"frames", recording->frames.size()},
-                            {"frames_judged", frames_judged},
-                            {"frames_distorted", frames_distorted},
-                            {"readings_outside_volume", outside},
-                            {"thresholds",
-                             {{"mode", a.threshold_mm > 0.0 ? "fixed" : "noise-model"},
-                              {"fixed_mm", a.threshold_mm},
-                              {"false_alarm_rate", a.false_alarm_rate},
-                              {"noise_rms_mm", a.noise_rms_mm},
-                              {"noise_range_mm", a.noise_range_mm},
-                              {"quality_threshold", a.quality_threshold ? nlohmann::json(*a.quality_threshold)
-                                                                        : nlohmann::json(nullptr)}}},
-                            {"detectors", per}};
+  nlohmann::json summary = {
+      {"input", a.in_path},
+      {"body", body.name},
+      {"sensors", body.sensors},
+      {"frames", recording->frames.size()},
+      {"frames_judged", frames_judged},
+      {"frames_distorted", frames_distorted},
+      {"readings_outside_volume", outside},
+      {"thresholds",
+       {{"mode", a.threshold_mm > 0.0 ? "fixed" : "noise-model"},
+        {"fixed_mm", a.threshold_mm},
+        {"false_alarm_rate", a.false_alarm_rate},
+        {"noise_rms_mm", a.noise_rms_mm},
+        {"noise_range_mm", a.noise_range_mm},
+        {"quality_threshold", a.quality_threshold ? nlohmann::json(*a.quality_threshold) : nlohmann::json(nullptr)}}},
+      {"detectors", per}};
   if (auto w = write_json_file(out_dir / "summary.json", summary); !w) {
     fmt::print(stderr, "error: {}\n", w.error().message);
     return kExitInputError;

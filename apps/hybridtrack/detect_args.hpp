@@ -2,18 +2,17 @@
 // The options of `hybridtrack detect` (cmd_detect.cpp), shared by its two modes.
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
 namespace hybridtrack::app {
 
 struct DetectArgs {
-  std::string scenario;               ///< --scenario: built-in name or scene file
-  std::string in_path;                ///< --in: recording CSV
-  std::string body_path;              ///< --body: body file (JSON)
+  std::string scenario;   ///< --scenario: built-in name or scene file
+  std::string in_path;    ///< --in: recording CSV
+  std::string body_path;  ///< --body: body file (JSON)
   std::string out_dir;
   std::vector<std::string> detectors;  ///< empty: all that apply
   double threshold_mm = 0.0;           ///< > 0: fixed thresholds (mm)
@@ -27,7 +26,7 @@ struct DetectArgs {
   double cross_check_smoothing = 0.2;
   double t_from_s = 0.0;
   std::optional<double> t_to_s;
-  double noise_rms_mm = 0.5;           ///< --in: RMS 3-D jitter at noise_range_mm
+  double noise_rms_mm = 0.5;  ///< --in: RMS 3-D jitter at noise_range_mm
   double noise_range_mm = 305.0;
   bool quiet = false;
 };

@@ -1,5 +1,7 @@
 #include "detect_report.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -8,8 +10,6 @@
 #include <limits>
 #include <map>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "hybridtrack/experiments/detection_metrics.hpp"
 #include "hybridtrack/io/text_file.hpp"
@@ -31,7 +31,9 @@ constexpr double kTargetDetection2mmNoOptical = 0.90;
 /// The false-alarm rates the ROC curves are sampled at.
 constexpr std::array<double, 12> kRocRates = {0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8};
 
-nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+nlohmann::json number_or_null(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
 
 nlohmann::json to_json(const experiments::Rate& r) {
   return {{"hits", r.hits}, {"total", r.total}, {"rate", number_or_null(r.value())}};
@@ -80,11 +82,12 @@ nlohmann::json performance_group(const DetectionExperiment& e, std::size_t body,
   for (std::size_t k = 0; k < kDetectorCount; ++k) {
     if (!(b.active & (1u << k))) continue;
     rows.push_back(to_json(experiments::performance(
-        std::string(kDetectorNames[k]), e.records, of_body, [k](const DetectionRecord& r) { return r.outcome[k].fired; },
+        std::string(kDetectorNames[k]), e.records, of_body,
+        [k](const DetectionRecord& r) { return r.outcome[k].fired; },
         [k](const DetectionRecord& r) { return r.outcome[k].evaluated; })));
   }
-  rows.push_back(to_json(experiments::performance("combined", e.records, of_body,
-                                                  [](const DetectionRecord& r) { return r.distorted; })));
+  rows.push_back(to_json(
+      experiments::performance("combined", e.records, of_body, [](const DetectionRecord& r) { return r.distorted; })));
   return {{"body", b.body.name}, {"group", group}, {"detectors", rows}};
 }
 
@@ -114,7 +117,8 @@ std::string cell(float v, int decimals = 4) {
 
 std::string detections_csv(const DetectionExperiment& e) {
   std::string csv =
-      "t,tool,valid_sensors,optical,as_calibrated,emitter_moved,error_mm,first_error_mm,total_error_mm,distorter_to_sensor_mm,"
+      "t,tool,valid_sensors,optical,as_calibrated,emitter_moved,error_mm,first_error_mm,total_error_mm,distorter_to_"
+      "sensor_mm,"
       "distorter_to_emitter_mm,distorter_dwell,distorted,reasons,paper_delta_mm,paper_fired";
   for (const std::string_view name : kDetectorNames) {
     fmt::format_to(std::back_inserter(csv), ",{0}_statistic,{0}_threshold,{0}_fired", name);
@@ -129,13 +133,14 @@ std::string detections_csv(const DetectionExperiment& e) {
     }
     fmt::format_to(std::back_inserter(csv), "{:.6f},{},{},{:d},{:d},{:d},{},{},{},{},{},{},{:d},{},{},{}", r.t_s,
                    e.bodies[r.body].body.name, r.valid_sensors, r.optical ? 1 : 0, r.as_calibrated ? 1 : 0,
-                   r.emitter_moved ? 1 : 0,
-                   cell(r.error_mm), cell(r.first_error_mm), cell(r.total_error_mm), cell(r.distorter_to_sensor_mm, 1),
-                   cell(r.distorter_to_emitter_mm, 1), r.distorter_dwell, r.distorted ? 1 : 0, reasons,
-                   r.paper.evaluated ? cell(r.paper.statistic) : "", r.paper.evaluated ? (r.paper.fired ? "1" : "0") : "");
+                   r.emitter_moved ? 1 : 0, cell(r.error_mm), cell(r.first_error_mm), cell(r.total_error_mm),
+                   cell(r.distorter_to_sensor_mm, 1), cell(r.distorter_to_emitter_mm, 1), r.distorter_dwell,
+                   r.distorted ? 1 : 0, reasons, r.paper.evaluated ? cell(r.paper.statistic) : "",
+                   r.paper.evaluated ? (r.paper.fired ? "1" : "0") : "");
     for (const experiments::DetectorOutcome& o : r.outcome) {
       if (o.evaluated) {
-        fmt::format_to(std::back_inserter(csv), ",{},{},{:d}", cell(o.statistic, 5), cell(o.threshold, 5), o.fired ? 1 : 0);
+        fmt::format_to(std::back_inserter(csv), ",{},{},{:d}", cell(o.statistic, 5), cell(o.threshold, 5),
+                       o.fired ? 1 : 0);
       } else {
         csv += ",,,";
       }
@@ -161,13 +166,15 @@ nlohmann::json targets(const DetectionExperiment& e) {
       combined);
   const auto target = [](const std::string& what, const experiments::Rate& rate, double limit, bool at_most) {
     const double v = rate.value();
-    return nlohmann::json{{"target", what},
-                          {"measured", to_json(rate)},
-                          {"limit", limit},
-                          {"met", std::isfinite(v) ? nlohmann::json(at_most ? v <= limit : v >= limit) : nlohmann::json(nullptr)}};
+    return nlohmann::json{
+        {"target", what},
+        {"measured", to_json(rate)},
+        {"limit", limit},
+        {"met", std::isfinite(v) ? nlohmann::json(at_most ? v <= limit : v >= limit) : nlohmann::json(nullptr)}};
   };
   nlohmann::json t = nlohmann::json::array();
-  t.push_back(target("combined false alarms with no distorter moved, at most", fa.false_alarm, kTargetFalseAlarm, true));
+  t.push_back(
+      target("combined false alarms with no distorter moved, at most", fa.false_alarm, kTargetFalseAlarm, true));
   t.push_back(target("errors > 1 mm detected while the optical cross-check is available, at least",
                      with_optical.detected_1mm, kTargetDetection1mmOptical, false));
   t.push_back({{"target", "undetected errors > 2 mm while the optical cross-check is available"},
@@ -175,7 +182,7 @@ nlohmann::json targets(const DetectionExperiment& e) {
                {"limit", 0},
                {"max_missed_error_mm", with_optical.max_missed_error_mm},
                {"met", with_optical.detected_2mm.total == 0 ? nlohmann::json(nullptr)
-                                                           : nlohmann::json(with_optical.missed_2mm == 0)}});
+                                                            : nlohmann::json(with_optical.missed_2mm == 0)}});
   t.push_back(target("errors > 2 mm detected without optical on bodies of >= 3 sensors, at least",
                      without_optical.detected_2mm, kTargetDetection2mmNoOptical, false));
   return t;
@@ -222,7 +229,8 @@ Result<nlohmann::json> write_detect_report(const std::filesystem::path& out_dir,
     const bool any_moved = std::any_of(e.records.begin(), e.records.end(),
                                        [b](const DetectionRecord& r) { return r.body == b && r.emitter_moved; });
     if (any_moved) {
-      perf.push_back(performance_group(e, b, "emitter moved", [](const DetectionRecord& r) { return r.emitter_moved; }));
+      perf.push_back(
+          performance_group(e, b, "emitter moved", [](const DetectionRecord& r) { return r.emitter_moved; }));
     }
 
     if (body.body.sensors.size() >= 2) {
@@ -298,8 +306,9 @@ std::string detect_report_markdown(const nlohmann::json& report) {
                    report["scenario"].get<std::string>(), report.value("seed_calibration", 0),
                    report.value("seed_evaluation", 0));
   }
-  md += "Error: the largest systematic error of a body's corrected readings (noise-free reading, corrected, "
-        "against the truth in the optical frame). False alarms: cycles with no distorter moved since calibration.\n\n";
+  md +=
+      "Error: the largest systematic error of a body's corrected readings (noise-free reading, corrected, "
+      "against the truth in the optical frame). False alarms: cycles with no distorter moved since calibration.\n\n";
   for (const auto& p : report["paper_experiment"]) {
     fmt::format_to(out, "## The paper's experiment: {} ({} measurements, one per distorter position)\n\n",
                    p["body"].get<std::string>(), p["measurements"].get<std::size_t>());
@@ -312,15 +321,17 @@ std::string detect_report_markdown(const nlohmann::json& report) {
       fmt::format_to(out, "| {:.1f} | {} | {} | {} |\n", thr, percent(row["detected"]),
                      paper_rates.contains(thr) ? paper_rates.at(thr) : "-", percent(row["false_alarm"]));
     }
-    md += "\nFig. 5: error and Delta_det against distorter-to-sensor distance\n\n"
-          "| distance (mm) | n | error (mm) | Delta_det (mm) |\n|---|---|---|---|\n";
+    md +=
+        "\nFig. 5: error and Delta_det against distorter-to-sensor distance\n\n"
+        "| distance (mm) | n | error (mm) | Delta_det (mm) |\n|---|---|---|---|\n";
     for (const auto& bin : p["figure5"]) {
-      fmt::format_to(out, "| {:.0f}-{:.0f} | {} | {} | {} |\n", bin["from_mm"].get<double>(), bin["to_mm"].get<double>(),
-                     bin["n"].get<std::size_t>(), mean_sd(bin, "error_mean_mm", "error_sd_mm"),
-                     mean_sd(bin, "delta_mean_mm", "delta_sd_mm"));
+      fmt::format_to(out, "| {:.0f}-{:.0f} | {} | {} | {} |\n", bin["from_mm"].get<double>(),
+                     bin["to_mm"].get<double>(), bin["n"].get<std::size_t>(),
+                     mean_sd(bin, "error_mean_mm", "error_sd_mm"), mean_sd(bin, "delta_mean_mm", "delta_sd_mm"));
     }
-    md += "\nFig. 6: errors > 1 mm missed at 1.0 mm, against distorter-to-emitter distance\n\n"
-          "| distance (mm) | n | share | error (mm) |\n|---|---|---|---|\n";
+    md +=
+        "\nFig. 6: errors > 1 mm missed at 1.0 mm, against distorter-to-emitter distance\n\n"
+        "| distance (mm) | n | share | error (mm) |\n|---|---|---|---|\n";
     for (const auto& bin : p["figure6"]) {
       fmt::format_to(out, "| {:.0f}-{:.0f} | {} | {:.0f} % | {} |\n", bin["from_mm"].get<double>(),
                      bin["to_mm"].get<double>(), bin["n"].get<std::size_t>(), 100.0 * bin["share"].get<double>(),
@@ -335,8 +346,9 @@ std::string detect_report_markdown(const nlohmann::json& report) {
       md += "No cycle with a judged reading (every reading invalid or outside the calibrated volume).\n\n";
       continue;
     }
-    md += "| detector | judged | false alarms | errors > 1 mm detected | errors > 2 mm detected | alarms at <= 1 mm | "
-          "missed > 2 mm | largest missed (mm) |\n|---|---|---|---|---|---|---|---|\n";
+    md +=
+        "| detector | judged | false alarms | errors > 1 mm detected | errors > 2 mm detected | alarms at <= 1 mm | "
+        "missed > 2 mm | largest missed (mm) |\n|---|---|---|---|---|---|---|---|\n";
     for (const auto& d : g["detectors"]) {
       fmt::format_to(out, "| {} | {} | {} | {} | {} | {} | {} | {:.2f} |\n", d["detector"].get<std::string>(),
                      percent(d["evaluated"]), percent(d["false_alarm"]), percent(d["detected_above_1mm"]),
@@ -345,12 +357,14 @@ std::string detect_report_markdown(const nlohmann::json& report) {
     }
     md += "\n";
   }
-  md += "## Targets (combined detector, emitter where calibrated)\n\n| target | measured | limit | met |\n|---|---|---|---|\n";
+  md +=
+      "## Targets (combined detector, emitter where calibrated)\n\n| target | measured | limit | met "
+      "|\n|---|---|---|---|\n";
   for (const auto& t : report["targets"]) {
-    const std::string measured = t["measured"].is_object() ? percent(t["measured"])
-                                                           : fmt::format("{} (largest missed {:.2f} mm)",
-                                                                         t["measured"].get<std::size_t>(),
-                                                                         t["max_missed_error_mm"].get<double>());
+    const std::string measured = t["measured"].is_object()
+                                     ? percent(t["measured"])
+                                     : fmt::format("{} (largest missed {:.2f} mm)", t["measured"].get<std::size_t>(),
+                                                   t["max_missed_error_mm"].get<double>());
     const std::string met = t["met"].is_null() ? "n/a (no such cycles)" : (t["met"].get<bool>() ? "yes" : "**no**");
     fmt::format_to(out, "| {} | {} | {} | {} |\n", t["target"].get<std::string>(), measured, t["limit"].dump(), met);
   }

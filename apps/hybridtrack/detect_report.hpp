@@ -4,9 +4,8 @@
 // the tables as JSON (report.json) and Markdown (report.md).
 
 #include <filesystem>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/experiments/detection_experiment.hpp"

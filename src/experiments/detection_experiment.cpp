@@ -1,13 +1,13 @@
 #include "hybridtrack/experiments/detection_experiment.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <bit>
-#include <variant>
 #include <cmath>
 #include <memory>
 #include <optional>
-
-#include <fmt/format.h>
+#include <variant>
 
 #include "hybridtrack/detection/combined_detector.hpp"
 #include "hybridtrack/detection/device_quality_detector.hpp"
@@ -46,7 +46,9 @@ double distance_to(const sim::InducedSphere& sphere, const Eigen::Vector3d& p) {
   return std::max(0.0, (p - sphere.center_mm).norm() - sphere.radius_mm);
 }
 
-float to_float(double v) { return static_cast<float>(v); }
+float to_float(double v) {
+  return static_cast<float>(v);
+}
 
 DetectorOutcome outcome_of(const detection::Decision& d) {
   DetectorOutcome o;
@@ -60,8 +62,8 @@ DetectorOutcome outcome_of(const detection::Decision& d) {
 
 /// The optical poses of one tool, one per optical frame (Ok or not).
 struct OpticalTrack {
-  std::vector<double> t_s;    ///< device time per frame
-  std::vector<char> ok;       ///< frame status Ok
+  std::vector<double> t_s;  ///< device time per frame
+  std::vector<char> ok;     ///< frame status Ok
   std::vector<Pose> T_opt_tool;
 };
 
@@ -84,13 +86,15 @@ Result<void> check_options(const DetectionExperimentOptions& o) {
     }
   }
   if (!(o.fixed_threshold_mm >= 0.0) || !std::isfinite(o.fixed_threshold_mm)) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("fixed threshold {} mm is not finite and >= 0", o.fixed_threshold_mm));
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("fixed threshold {} mm is not finite and >= 0", o.fixed_threshold_mm));
   }
   if (!(o.false_alarm_rate > 0.0 && o.false_alarm_rate < 1.0)) {
     return fail(ErrorCode::InvalidArgument, fmt::format("false-alarm rate {} is not in (0, 1)", o.false_alarm_rate));
   }
   if (!(o.optical_sigma_mm > 0.0) || !std::isfinite(o.optical_sigma_mm)) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("optical sigma {} mm is not finite and > 0", o.optical_sigma_mm));
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("optical sigma {} mm is not finite and > 0", o.optical_sigma_mm));
   }
   if (!(o.calibration_residual_mm >= 0.0) || !std::isfinite(o.calibration_residual_mm)) {
     return fail(ErrorCode::InvalidArgument,
@@ -101,7 +105,8 @@ Result<void> check_options(const DetectionExperimentOptions& o) {
                 fmt::format("cross-check smoothing {} is not in (0, 1]", o.cross_check_smoothing));
   }
   if (!(o.paper_threshold_mm > 0.0) || !std::isfinite(o.paper_threshold_mm)) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("paper threshold {} mm is not finite and > 0", o.paper_threshold_mm));
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("paper threshold {} mm is not finite and > 0", o.paper_threshold_mm));
   }
   if (!(o.max_optical_gap_periods >= 1.0) || !std::isfinite(o.max_optical_gap_periods)) {
     return fail(ErrorCode::InvalidArgument,
@@ -111,7 +116,8 @@ Result<void> check_options(const DetectionExperimentOptions& o) {
     return fail(ErrorCode::InvalidArgument, fmt::format("quality threshold {} is not finite", o.quality_threshold));
   }
   if (!std::isfinite(o.t_from_s) || std::isnan(o.t_to_s) || !(o.t_to_s > o.t_from_s)) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("time range [{}, {}) s is empty or not finite", o.t_from_s, o.t_to_s));
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("time range [{}, {}) s is empty or not finite", o.t_from_s, o.t_to_s));
   }
   return validate(o.noise);
 }
@@ -170,7 +176,8 @@ Result<BodyRun> make_run(const ExperimentBody& b, const DetectionExperimentOptio
     return p;
   };
   const auto add = [&](std::size_t k, auto made) -> Result<void> {
-    if (!made) return std::unexpected(made.error().with_context(fmt::format("{} on {}", kDetectorNames[k], b.body.name)));
+    if (!made)
+      return std::unexpected(made.error().with_context(fmt::format("{} on {}", kDetectorNames[k], b.body.name)));
     run.slot[k] = detectors.size();
     detectors.push_back(std::move(*made));
     return {};
@@ -277,8 +284,8 @@ detection::NoiseModel noise_model_of(const sim::EmDeviceSpec& em) {
   detection::NoiseModel noise;
   noise.sigma_ref_mm = std::max(em.position_noise_mm, 1e-6) / std::sqrt(2.0);
   noise.range_ref_mm = em.noise_range_mm;
-  const double sigma_fu = sim::field_noise_sigma(sim::kDefaultCoilMoment, std::max(em.position_noise_mm, 1e-6),
-                                                 em.noise_range_mm);
+  const double sigma_fu =
+      sim::field_noise_sigma(sim::kDefaultCoilMoment, std::max(em.position_noise_mm, 1e-6), em.noise_range_mm);
   const sim::EmJitter jitter = sim::predicted_jitter(sim::kDefaultCoilMoment, sigma_fu, em.noise_range_mm);
   noise.orientation_sigma_ref_deg = rad_to_deg(jitter.angle_rms_rad) / std::sqrt(2.0);
   return noise;
@@ -372,7 +379,8 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
     }
     std::int32_t dwell = -1;
     while (next_dwell < dwell_cycles.size() && dwell_cycles[next_dwell].first < k) ++next_dwell;
-    if (next_dwell < dwell_cycles.size() && dwell_cycles[next_dwell].first == k) dwell = dwell_cycles[next_dwell].second;
+    if (next_dwell < dwell_cycles.size() && dwell_cycles[next_dwell].first == k)
+      dwell = dwell_cycles[next_dwell].second;
     const Pose T_opt_em_true = world.T_opt_em(t);
 
     for (std::size_t bi = 0; bi < out.bodies.size(); ++bi) {

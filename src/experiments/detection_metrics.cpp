@@ -7,7 +7,9 @@
 namespace hybridtrack::experiments {
 namespace {
 
-bool judged(const DetectionRecord& r) { return std::isfinite(r.error_mm); }
+bool judged(const DetectionRecord& r) {
+  return std::isfinite(r.error_mm);
+}
 
 /// Share of `scores` strictly above `scale` (NaN for an empty set).
 double share_above(const std::vector<float>& scores, double scale) {

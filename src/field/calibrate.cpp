@@ -1,5 +1,7 @@
 #include "hybridtrack/field/calibrate.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -7,8 +9,6 @@
 #include <string_view>
 #include <utility>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "hybridtrack/field/grid_lut.hpp"
 #include "hybridtrack/field/polynomial_model.hpp"

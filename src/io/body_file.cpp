@@ -1,13 +1,13 @@
 #include "hybridtrack/io/body_file.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstddef>
-#include <optional>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "hybridtrack/io/text_file.hpp"
 
@@ -160,8 +160,9 @@ Result<BodyDescription> parse_body(const json& j) {
     body.distance_only = true;
   } else {
     if (distance != j.end()) {
-      return fail(ErrorCode::Parse, "pair_distance_mm: only used when sensors are given by name only "
-                                    "([\"s1\", \"s2\"]); this body gives each sensor's position_mm");
+      return fail(ErrorCode::Parse,
+                  "pair_distance_mm: only used when sensors are given by name only "
+                  "([\"s1\", \"s2\"]); this body gives each sensor's position_mm");
     }
     std::vector<std::optional<Eigen::Quaterniond>> orientations;
     for (std::size_t i = 0; i < sensors->size(); ++i) {
@@ -171,7 +172,8 @@ Result<BodyDescription> parse_body(const json& j) {
       body.p_sensor_in_body_mm.push_back(entry->p_mm);
       orientations.push_back(entry->q);
     }
-    const auto with = std::find_if(orientations.begin(), orientations.end(), [](const auto& q) { return q.has_value(); });
+    const auto with =
+        std::find_if(orientations.begin(), orientations.end(), [](const auto& q) { return q.has_value(); });
     const auto without = std::find_if(orientations.begin(), orientations.end(), [](const auto& q) { return !q; });
     if (with != orientations.end() && without != orientations.end()) {
       const auto i = static_cast<std::size_t>(with - orientations.begin());
@@ -185,8 +187,8 @@ Result<BodyDescription> parse_body(const json& j) {
     }
   }
   for (std::size_t i = 1; i < body.sensors.size(); ++i) {
-    const auto first = std::find(body.sensors.begin(), body.sensors.begin() + static_cast<std::ptrdiff_t>(i),
-                                 body.sensors[i]);
+    const auto first =
+        std::find(body.sensors.begin(), body.sensors.begin() + static_cast<std::ptrdiff_t>(i), body.sensors[i]);
     if (first != body.sensors.begin() + static_cast<std::ptrdiff_t>(i)) {
       return fail(ErrorCode::Parse, fmt::format("sensors[{}]: name \"{}\" is used twice (also sensors[{}])", i,
                                                 body.sensors[i], first - body.sensors.begin()));

@@ -8,8 +8,13 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "csv_cells.hpp"
+
 namespace hybridtrack::io {
 namespace {
+
+using detail::quaternion_at;
+using detail::vector_at;
 
 /// Column indices of a group of names, all required.
 template <std::size_t N>
@@ -36,33 +41,6 @@ std::optional<std::array<std::size_t, N>> optional_columns(const CsvTable& table
   return cols;
 }
 
-Result<Eigen::Vector3d> vector_at(const CsvTable& t, std::size_t row, const std::array<std::size_t, 3>& cols) {
-  Eigen::Vector3d v;
-  for (int k = 0; k < 3; ++k) {
-    auto x = t.number(row, cols[static_cast<std::size_t>(k)]);
-    if (!x) return std::unexpected(x.error());
-    v(k) = *x;
-  }
-  return v;
-}
-
-Result<Eigen::Quaterniond> quaternion_at(const CsvTable& t, std::size_t row, const std::array<std::size_t, 4>& cols) {
-  std::array<double, 4> v{};
-  for (std::size_t k = 0; k < 4; ++k) {
-    auto x = t.number(row, cols[k]);
-    if (!x) return std::unexpected(x.error());
-    v[k] = *x;
-  }
-  const Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
-  if (std::abs(q.norm() - 1.0) > kTextRotationTolerance) {
-    return fail(ErrorCode::Parse,
-                fmt::format("{}: line {}, columns '{}'..'{}': quaternion ({}, {}, {}, {}) has norm {:.6g}, not 1 "
-                            "(+- {})",
-                            t.source_name(), t.line_of(row), t.columns()[cols[0]], t.columns()[cols[3]], v[0], v[1],
-                            v[2], v[3], q.norm(), kTextRotationTolerance));
-  }
-  return q.normalized();
-}
 
 constexpr std::array<const char*, 3> kEmPosition{"em_x", "em_y", "em_z"};
 constexpr std::array<const char*, 3> kOptPosition{"opt_x", "opt_y", "opt_z"};

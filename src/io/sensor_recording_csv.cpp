@@ -1,5 +1,8 @@
 #include "hybridtrack/io/sensor_recording_csv.hpp"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <array>
 #include <cctype>
@@ -7,11 +10,13 @@
 #include <optional>
 #include <string_view>
 
-#include <fmt/format.h>
-#include <fmt/ranges.h>
+#include "csv_cells.hpp"
 
 namespace hybridtrack::io {
 namespace {
+
+using detail::quaternion_at;
+using detail::vector_at;
 
 constexpr std::array<const char*, 3> kPosition{"x", "y", "z"};
 constexpr std::array<const char*, 4> kRotation{"qw", "qx", "qy", "qz"};
@@ -38,34 +43,6 @@ std::string quoted_cells(const CsvTable& t, std::size_t row, const std::array<st
   std::string out;
   for (std::size_t k = 0; k < N; ++k) out += fmt::format("{}'{}'", k == 0 ? "" : ", ", t.cell(row, cols[k]));
   return out;
-}
-
-Result<Eigen::Vector3d> vector_at(const CsvTable& t, std::size_t row, const std::array<std::size_t, 3>& cols) {
-  Eigen::Vector3d v;
-  for (int k = 0; k < 3; ++k) {
-    auto x = t.number(row, cols[static_cast<std::size_t>(k)]);
-    if (!x) return std::unexpected(x.error());
-    v(k) = *x;
-  }
-  return v;
-}
-
-Result<Eigen::Quaterniond> quaternion_at(const CsvTable& t, std::size_t row, const std::array<std::size_t, 4>& cols) {
-  std::array<double, 4> v{};
-  for (std::size_t k = 0; k < 4; ++k) {
-    auto x = t.number(row, cols[k]);
-    if (!x) return std::unexpected(x.error());
-    v[k] = *x;
-  }
-  const Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
-  if (std::abs(q.norm() - 1.0) > kTextRotationTolerance) {
-    return fail(ErrorCode::Parse,
-                fmt::format("{}: line {}, columns '{}'..'{}': quaternion ({}, {}, {}, {}) has norm {:.6g}, not 1 "
-                            "(+- {})",
-                            t.source_name(), t.line_of(row), t.columns()[cols[0]], t.columns()[cols[3]], v[0], v[1],
-                            v[2], v[3], q.norm(), kTextRotationTolerance));
-  }
-  return q.normalized();
 }
 
 }  // namespace
@@ -95,8 +72,8 @@ Result<SensorRecording> sensor_recording_from_table(const CsvTable& table) {
   }
   if (!q_present.empty() && !q_absent.empty()) {
     return fail(ErrorCode::NotFound,
-                fmt::format("{}: has orientation column(s) {} but not {}: give all four of qw,qx,qy,qz or none",
-                            src, fmt::join(q_present, ", "), fmt::join(q_absent, ", ")));
+                fmt::format("{}: has orientation column(s) {} but not {}: give all four of qw,qx,qy,qz or none", src,
+                            fmt::join(q_present, ", "), fmt::join(q_absent, ", ")));
   }
   const std::optional<std::size_t> quality_col = table.column("quality");
   if (table.row_count() == 0) {

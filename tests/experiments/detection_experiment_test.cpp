@@ -127,7 +127,9 @@ sim::SimulatedWorld world_of(const std::string& text) {
   return std::move(*world);
 }
 
-sim::SimulatedWorld tiny_world() { return world_of(std::string(kSceneHead) + std::string(kSceneRod)); }
+sim::SimulatedWorld tiny_world() {
+  return world_of(std::string(kSceneHead) + std::string(kSceneRod));
+}
 sim::SimulatedWorld four_tool_world() {
   return world_of(std::string(kSceneHead) + std::string(kMoreTools) + std::string(kSceneRod));
 }
@@ -375,8 +377,8 @@ TEST(PlanBodies, DetectorsApplyByGeometryAndOptics) {
   ASSERT_EQ(bodies->size(), 3u);
   // No quality threshold: device-quality nowhere.
   EXPECT_EQ((*bodies)[0].active, (1u << kPair) | (1u << kShape) | (1u << kCrossCheck) | (1u << kTemporal));
-  EXPECT_EQ((*bodies)[1].active, (1u << kPair) | (1u << kTemporal));         // 2 sensors, no LEDs
-  EXPECT_EQ((*bodies)[2].active, (1u << kCrossCheck) | (1u << kTemporal));   // 1 sensor, LEDs
+  EXPECT_EQ((*bodies)[1].active, (1u << kPair) | (1u << kTemporal));        // 2 sensors, no LEDs
+  EXPECT_EQ((*bodies)[2].active, (1u << kCrossCheck) | (1u << kTemporal));  // 1 sensor, LEDs
 }
 
 TEST(PlanBodies, FiniteQualityThresholdAddsDeviceQuality) {

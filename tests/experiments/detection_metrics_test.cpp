@@ -69,7 +69,7 @@ const FiredFn kCombined = [](const DetectionRecord& r) { return r.distorted; };
 /// (fired, as calibrated) and one of body 1 (error 10 mm, not fired).
 std::vector<DetectionRecord> performance_records() {
   std::vector<DetectionRecord> v;
-  v.push_back(record(0.3f, true, true));    // false alarm
+  v.push_back(record(0.3f, true, true));  // false alarm
   v.push_back(record(0.5f, true, false));
   v.push_back(record(0.8f, true, false));
   v.push_back(record(1.0f, false, true));   // exactly 1 mm: not above 1 mm
@@ -79,7 +79,7 @@ std::vector<DetectionRecord> performance_records() {
   v.push_back(record(2.0f, false, true));   // exactly 2 mm: above 1 mm, not above 2 mm
   v.push_back(record(kNaNf, true, true));   // no finite error: left out
   v.push_back(record(10.0f, false, false, 1));
-  v[2].outcome[0].evaluated = false;        // no detector judged it
+  v[2].outcome[0].evaluated = false;  // no detector judged it
   return v;
 }
 
@@ -129,8 +129,8 @@ TEST(Performance, FalseAlarmsAreCountedAmongAsCalibratedRecords) {
 TEST(Performance, DetectionAboveOneMmIsStrict) {
   const auto records = performance_records();
   const DetectorPerformance p = performance("combined", records, kBody0, kCombined);
-  EXPECT_EQ(p.detected_1mm.total, 4u);  // 1.5, 2.5, 3.0, 2.0
-  EXPECT_EQ(p.detected_1mm.hits, 2u);   // 2.5, 2.0
+  EXPECT_EQ(p.detected_1mm.total, 4u);     // 1.5, 2.5, 3.0, 2.0
+  EXPECT_EQ(p.detected_1mm.hits, 2u);      // 2.5, 2.0
   EXPECT_EQ(p.alarm_below_1mm.total, 4u);  // 0.3, 0.5, 0.8, 1.0 (any environment)
   EXPECT_EQ(p.alarm_below_1mm.hits, 2u);   // 0.3, 1.0
 }
@@ -342,7 +342,7 @@ TEST(Figure5, OtherBodyAndNoMeasurements) {
 TEST(Figure6, KeepsMissedRecordsAboveOneMmBinnedByEmitterDistance) {
   std::vector<DetectionRecord> v;
   // The distorter-to-sensor distance (10 mm) would put all in bin 0: Fig. 6 uses the emitter's.
-  v.push_back(binned(1.0f, 0.1f, 10.0f, 210.0f, 0));        // not above 1 mm
+  v.push_back(binned(1.0f, 0.1f, 10.0f, 210.0f, 0));  // not above 1 mm
   v.push_back(binned(1.5f, 0.3f, 10.0f, 220.0f, 1));
   v.push_back(binned(2.5f, 0.7f, 10.0f, 240.0f, 2));
   v.push_back(binned(3.0f, 1.9f, 10.0f, 230.0f, 3, true));  // the paper's check fired
@@ -373,8 +373,8 @@ TEST(ScoreSets, SplitsScoresAndTurnsNaNIntoMinusInfinity) {
   v.push_back(record(1.0f, false, false));  // neither negative nor above 1 mm
   v.push_back(record(1.5f, false, false));
   v.push_back(record(2.5f, false, false));
-  v.push_back(record(1.2f, true, false));   // as calibrated with a static error: both sets
-  v.push_back(record(kNaNf, true, false));  // left out
+  v.push_back(record(1.2f, true, false));      // as calibrated with a static error: both sets
+  v.push_back(record(kNaNf, true, false));     // left out
   v.push_back(record(5.0f, false, false, 1));  // filtered out
   const std::array<float, 8> scores = {0.5f, kNaNf, 0.7f, 1.2f, 3.0f, 0.9f, 9.0f, 9.0f};
   for (std::size_t i = 0; i < v.size(); ++i) v[i].outcome[0].score = scores[i];
@@ -494,14 +494,14 @@ TEST(Performance, JudgedByCountsOnlyTheRecordsThatDetectorJudged) {
   std::vector<DetectionRecord> records(4);
   for (std::size_t i = 0; i < records.size(); ++i) {
     records[i].error_mm = 0.5f;
-    records[i].outcome[0].evaluated = true;           // pair-distance judged all four
-    records[i].outcome[2].evaluated = i % 2 == 0;     // the cross-check two of them
+    records[i].outcome[0].evaluated = true;        // pair-distance judged all four
+    records[i].outcome[2].evaluated = i % 2 == 0;  // the cross-check two of them
   }
   const FiredFn never = [](const DetectionRecord&) { return false; };
   const RecordFilter all = [](const DetectionRecord&) { return true; };
   EXPECT_EQ(performance("any", records, all, never).evaluated.hits, 4u);
-  const auto p = performance("cross-check", records, all, never,
-                             [](const DetectionRecord& r) { return r.outcome[2].evaluated; });
+  const auto p =
+      performance("cross-check", records, all, never, [](const DetectionRecord& r) { return r.outcome[2].evaluated; });
   EXPECT_EQ(p.evaluated.hits, 2u);
   EXPECT_EQ(p.evaluated.total, 4u);
 }

@@ -2,8 +2,6 @@
 
 #include <gtest/gtest.h>
 
-#include "synthetic_fields.hpp"
-
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -13,6 +11,7 @@
 
 #include "hybridtrack/core/pose.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
+#include "synthetic_fields.hpp"
 
 namespace hybridtrack::field {
 namespace {
@@ -23,7 +22,8 @@ using testing::kLow;
 
 /// The true registration of the EM frame into the optical frame: about 75 degrees about a
 /// skew axis and about 1.2 m of translation.
-const Pose kT_opt_em = *Pose::from_rotation_vector(Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(350.0, -120.0, -1100.0));
+const Pose kT_opt_em =
+    *Pose::from_rotation_vector(Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(350.0, -120.0, -1100.0));
 
 /// A smooth orientation distortion of a few degrees (rotation vector, EM frame, rad).
 Eigen::Vector3d orientation_distortion(const Eigen::Vector3d& p_em) {
@@ -333,7 +333,6 @@ TEST(CalibrateTest, InconsistentInputIsAnInvalidArgument) {
   ASSERT_FALSE(margin);
   EXPECT_EQ(margin.error().code, ErrorCode::InvalidArgument);
 }
-
 
 }  // namespace
 }  // namespace hybridtrack::field

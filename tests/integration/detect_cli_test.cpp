@@ -1,5 +1,10 @@
 // End-to-end tests of `hybridtrack detect --in`: constructed recordings with known
 // distortions, a real NDI Aurora recording with injected faults, and bad input.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -8,11 +13,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
-#include <fmt/format.h>
-#include <gtest/gtest.h>
 
 #include "cli_runner.hpp"
 #include "hybridtrack/io/csv_table.hpp"
@@ -77,7 +77,8 @@ class DetectCli : public Cli {};
 TEST_F(DetectCli, ShapeCheckFlagsAPushedSensorAndStaysQuietOtherwise) {
   write("probe.json", kBody3);
   write("rec.csv", probe_recording(400, 300, 320));
-  const auto r = run(fmt::format("detect --in {} --body {} --out {}", path("rec.csv"), path("probe.json"), path("out")));
+  const auto r =
+      run(fmt::format("detect --in {} --body {} --out {}", path("rec.csv"), path("probe.json"), path("out")));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto rows = read_detections(path("out/detections.csv"));
   ASSERT_EQ(rows.size(), 400u);
@@ -172,7 +173,8 @@ TEST_F(DetectCli, RealAuroraRecordingStaysQuietAndInjectedFaultsFire) {
   if (!std::filesystem::exists(file)) GTEST_SKIP() << file << " not present";
   std::ifstream in(file);
   std::string line;
-  while (std::getline(in, line) && line.rfind("Sample:", 0) != 0) {}  // the date lines, up to the header
+  while (std::getline(in, line) && line.rfind("Sample:", 0) != 0) {
+  }  // the date lines, up to the header
   std::string csv = "t,sensor,x,y,z,qw,qx,qy,qz\n";
   int frames = 0, injected = 0;
   std::vector<double> distances;

@@ -2,13 +2,13 @@
 // (Table 2, Figs. 5-6: the paper-method figures should land near the paper's) and the
 // issue's targets in `or-case`. Reads the reports the `paper_lab_detection` and
 // `or_case_detection` CTest fixtures write (`hybridtrack detect --scenario ...`).
+#include <gtest/gtest.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <string>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace {
 
@@ -21,14 +21,16 @@ nlohmann::json report(const std::string& scenario) {
   return nlohmann::json::parse(in);
 }
 
-#define REPORT_OR_SKIP(var, scenario)                                                         \
-  const nlohmann::json var = report(scenario);                                                \
-  if ((var).is_null()) {                                                                      \
+#define REPORT_OR_SKIP(var, scenario)                                                          \
+  const nlohmann::json var = report(scenario);                                                 \
+  if ((var).is_null()) {                                                                       \
     if (std::getenv("HYBRIDTRACK_DETECT_DIR") != nullptr) FAIL() << "no report for " scenario; \
-    GTEST_SKIP() << "run under CTest (the detection fixtures write the reports)";             \
+    GTEST_SKIP() << "run under CTest (the detection fixtures write the reports)";              \
   }
 
-double rate(const nlohmann::json& r) { return r["rate"].get<double>(); }
+double rate(const nlohmann::json& r) {
+  return r["rate"].get<double>();
+}
 
 /// The performance row of `detector` in `group` of `body`.
 nlohmann::json row(const nlohmann::json& rep, const std::string& body, const std::string& group,

@@ -43,13 +43,14 @@ TEST(BodyFile, FullLayoutWithOrientations) {
   ASSERT_EQ(body->q_body_sensor.size(), 3u);
   EXPECT_LT(body->q_body_sensor[0].angularDistance(Eigen::Quaterniond::Identity()), 1e-12);
   // 0.7071 has 4 decimals: within the text tolerance, and normalised on reading.
-  EXPECT_LT(body->q_body_sensor[1].angularDistance(
-                Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()))),
-            1e-12);
+  EXPECT_LT(
+      body->q_body_sensor[1].angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()))),
+      1e-12);
   EXPECT_NEAR(body->q_body_sensor[1].norm(), 1.0, 1e-15);
   // Scalar first: (w, x, y, z) = (0, 1, 0, 0) is a half turn about x.
-  EXPECT_LT(body->q_body_sensor[2].angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))),
-            1e-12);
+  EXPECT_LT(
+      body->q_body_sensor[2].angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))),
+      1e-12);
   EXPECT_FALSE(body->distance_only);
 }
 
@@ -67,8 +68,8 @@ TEST(BodyFile, PositionsOnlyAndTheDefaultName) {
 }
 
 TEST(BodyFile, DistanceOnlyBodyLiesOnTheXAxis) {
-  auto body = parse_body_json(R"({ "name": "Plate", "sensors": ["s1", "s2"], "pair_distance_mm": 103.0 })",
-                              "plate.json");
+  auto body =
+      parse_body_json(R"({ "name": "Plate", "sensors": ["s1", "s2"], "pair_distance_mm": 103.0 })", "plate.json");
   ASSERT_TRUE(body) << body.error().message;
   EXPECT_EQ(body->name, "Plate");
   EXPECT_EQ(body->sensors, (std::vector<std::string>{"s1", "s2"}));
@@ -84,7 +85,8 @@ TEST(BodyFile, ReadsAFileAndNamesItInErrors) {
   const auto path = dir / "stylus.json";
   {
     std::ofstream out(path);
-    out << R"({"name": "Stylus", "sensors": ["tip", "tail"], "pair_distance_mm": 120})" << "\n";
+    out << R"({"name": "Stylus", "sensors": ["tip", "tail"], "pair_distance_mm": 120})"
+        << "\n";
   }
   auto body = read_body_file(path);
   ASSERT_TRUE(body) << body.error().message;
@@ -112,8 +114,8 @@ TEST(BodyFile, MissingPositionNamesTheSensor) {
   const std::string short_position =
       error_of(R"({"sensors": [{"name": "s1", "position_mm": [0, 0]}, {"name": "s2", "position_mm": [1, 0, 0]}]})");
   EXPECT_THAT(short_position, HasSubstr("sensors[0].position_mm: expected an array of 3 numbers, got [0,0]"));
-  const std::string text_position =
-      error_of(R"({"sensors": [{"name": "s1", "position_mm": [0, "1", 0]}, {"name": "s2", "position_mm": [1, 0, 0]}]})");
+  const std::string text_position = error_of(
+      R"({"sensors": [{"name": "s1", "position_mm": [0, "1", 0]}, {"name": "s2", "position_mm": [1, 0, 0]}]})");
   EXPECT_THAT(text_position, HasSubstr("sensors[0].position_mm[1]: expected a number, got \"1\""));
 }
 
@@ -143,7 +145,8 @@ TEST(BodyFile, OneSensorIsTooFew) {
   EXPECT_THAT(error_of(R"({"sensors": ["s1"], "pair_distance_mm": 10})"), HasSubstr("at least 2 sensors, got 1"));
   EXPECT_THAT(error_of(R"({"sensors": []})"), HasSubstr("sensors: is empty"));
   EXPECT_THAT(error_of(R"({"name": "Plate"})"), HasSubstr("sensors: missing"));
-  EXPECT_THAT(error_of(R"({"sensors": ["a", "b", "c"], "pair_distance_mm": 10})"), HasSubstr("exactly 2 sensors, got 3"));
+  EXPECT_THAT(error_of(R"({"sensors": ["a", "b", "c"], "pair_distance_mm": 10})"),
+              HasSubstr("exactly 2 sensors, got 3"));
 }
 
 TEST(BodyFile, BadPairDistanceIsNamed) {
@@ -154,9 +157,10 @@ TEST(BodyFile, BadPairDistanceIsNamed) {
   EXPECT_THAT(error_of(R"({"sensors": ["s1", "s2"], "pair_distance_mm": "103"})"),
               HasSubstr("pair_distance_mm: expected a number, got \"103\""));
   EXPECT_THAT(error_of(R"({"sensors": ["s1", "s2"]})"), HasSubstr("pair_distance_mm: missing"));
-  EXPECT_THAT(error_of(R"({"sensors": [{"name": "s1", "position_mm": [0, 0, 0]}, {"name": "s2", "position_mm": [1, 0, 0]}],
+  EXPECT_THAT(
+      error_of(R"({"sensors": [{"name": "s1", "position_mm": [0, 0, 0]}, {"name": "s2", "position_mm": [1, 0, 0]}],
                            "pair_distance_mm": 1})"),
-              HasSubstr("pair_distance_mm: only used when sensors are given by name only"));
+      HasSubstr("pair_distance_mm: only used when sensors are given by name only"));
 }
 
 TEST(BodyFile, OrientationForSomeSensorsOnlyIsAnError) {

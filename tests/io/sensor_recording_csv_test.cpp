@@ -31,13 +31,14 @@ std::vector<std::size_t> lines_of(const SensorRecording& rec, const RecordedFram
 // --- known answers ------------------------------------------------------------------------
 
 TEST(SensorRecordingCsv, ConsecutiveRowsWithTheSameTimeFormOneFrame) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z,note\n"
-                                               "0.0,s1,1,2,3,a\n"
-                                               "0.0,s2,4,5,6,b\n"
-                                               "# a comment\n"
-                                               "0.025,s2,7,8,9,c\n"
-                                               "0.025,s1,10,11,12,d\n"
-                                               "0.05,s3,13,14,15,e\n"));
+  auto rec =
+      sensor_recording_from_table(table("t,sensor,x,y,z,note\n"
+                                        "0.0,s1,1,2,3,a\n"
+                                        "0.0,s2,4,5,6,b\n"
+                                        "# a comment\n"
+                                        "0.025,s2,7,8,9,c\n"
+                                        "0.025,s1,10,11,12,d\n"
+                                        "0.05,s3,13,14,15,e\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   EXPECT_EQ(rec->sensor_names, (std::vector<std::string>{"s1", "s2", "s3"}));
   EXPECT_FALSE(rec->has_orientation);
@@ -75,11 +76,12 @@ TEST(SensorRecordingCsv, TimesAreComparedAsNumbers) {
 }
 
 TEST(SensorRecordingCsv, MissingReadingsAreKeptAsInvalid) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z\n"
-                                               "0,s1,1,2,3\n"
-                                               "0,s2,,,\n"
-                                               "1,s1,nan,NaN,nan\n"
-                                               "1,s2,4,5,6\n"));
+  auto rec =
+      sensor_recording_from_table(table("t,sensor,x,y,z\n"
+                                        "0,s1,1,2,3\n"
+                                        "0,s2,,,\n"
+                                        "1,s1,nan,NaN,nan\n"
+                                        "1,s2,4,5,6\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   ASSERT_EQ(rec->readings.size(), 4u);
   ASSERT_EQ(rec->frames.size(), 2u);
@@ -94,11 +96,12 @@ TEST(SensorRecordingCsv, MissingReadingsAreKeptAsInvalid) {
 }
 
 TEST(SensorRecordingCsv, OrientationAndQualityAreReadWhenTheirColumnsArePresent) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz,quality\n"
-                                               "0,s1,1,2,3,0.7071,0,0,0.7071,0.12\n"
-                                               "0,s2,4,5,6,1,0,0,0,\n"
-                                               "1,s1,,,,,,,,0.9\n"
-                                               "1,s2,4,5,6,nan,nan,nan,nan,nan\n"));
+  auto rec =
+      sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz,quality\n"
+                                        "0,s1,1,2,3,0.7071,0,0,0.7071,0.12\n"
+                                        "0,s2,4,5,6,1,0,0,0,\n"
+                                        "1,s1,,,,,,,,0.9\n"
+                                        "1,s2,4,5,6,nan,nan,nan,nan,nan\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   EXPECT_TRUE(rec->has_orientation);
   EXPECT_TRUE(rec->has_quality);
@@ -202,8 +205,8 @@ TEST(SensorRecordingCsv, PartlyMissingCellsAreErrors) {
 }
 
 TEST(SensorRecordingCsv, NonUnitQuaternionNamesTheLineAndValues) {
-  auto rec = sensor_recording_from_table(
-      table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,0,0\n0,s2,1,2,3,0.9,0.1,0,0\n"));
+  auto rec =
+      sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,0,0\n0,s2,1,2,3,0.9,0.1,0,0\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::Parse);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: line 3, columns 'qw'..'qz'"));

@@ -30,7 +30,7 @@ namespace hybridtrack::experiments {
 
 /// The detectors the experiment knows, in this order (bit k of `DetectionRecord::reasons`).
 inline constexpr std::array<std::string_view, 5> kDetectorNames = {"pair-distance", "shape", "optical-cross-check",
-                                                                  "device-quality", "temporal"};
+                                                                   "device-quality", "temporal"};
 inline constexpr std::size_t kDetectorCount = kDetectorNames.size();
 
 /// Index of a detector name in `kDetectorNames`; kDetectorCount when unknown.
@@ -98,17 +98,17 @@ struct DetectorOutcome {
 
 /// One body at one EM cycle.
 struct DetectionRecord {
-  double t_s = 0.0;              ///< EM device time (s)
-  std::uint32_t body = 0;        ///< index into `DetectionExperiment::bodies`
+  double t_s = 0.0;                 ///< EM device time (s)
+  std::uint32_t body = 0;           ///< index into `DetectionExperiment::bodies`
   std::uint16_t valid_sensors = 0;  ///< readings Ok from the device and inside the calibrated volume
-  bool optical = false;          ///< an optical pose was available for the cross-check
+  bool optical = false;             ///< an optical pose was available for the cross-check
   /// Every distorter and the emitter were where they were at `reference_time_s`.
   bool as_calibrated = false;
   /// The emitter has moved since `reference_time_s` (the table tilted): the registration no
   /// longer holds, whatever the distorters do. Only the optical cross-check can see this.
   bool emitter_moved = false;
-  bool distorted = false;        ///< the combination fired
-  std::uint32_t reasons = 0;     ///< bit k: detector k (of `kDetectorNames`) fired
+  bool distorted = false;                                          ///< the combination fired
+  std::uint32_t reasons = 0;                                       ///< bit k: detector k (of `kDetectorNames`) fired
   float error_mm = std::numeric_limits<float>::quiet_NaN();        ///< body's systematic error (max over valid sensors)
   float first_error_mm = std::numeric_limits<float>::quiet_NaN();  ///< the first sensor's (Fig. 5's "sensor 1")
   float total_error_mm = std::numeric_limits<float>::quiet_NaN();  ///< largest error of the noisy corrected readings

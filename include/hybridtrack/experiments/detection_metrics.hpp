@@ -20,7 +20,8 @@ struct Rate {
   std::size_t hits = 0;
   std::size_t total = 0;
   [[nodiscard]] double value() const {
-    return total == 0 ? std::numeric_limits<double>::quiet_NaN() : static_cast<double>(hits) / static_cast<double>(total);
+    return total == 0 ? std::numeric_limits<double>::quiet_NaN()
+                      : static_cast<double>(hits) / static_cast<double>(total);
   }
 };
 
@@ -33,12 +34,12 @@ using FiredFn = std::function<bool(const DetectionRecord&)>;
 /// One detector's (or the combination's) performance over the selected records.
 struct DetectorPerformance {
   std::string name;
-  Rate evaluated;              ///< selected records it judged
-  Rate false_alarm;            ///< fired among the negatives
-  Rate detected_1mm;           ///< fired among records with error > 1 mm
-  Rate detected_2mm;           ///< fired among records with error > 2 mm
-  Rate alarm_below_1mm;        ///< fired among records with error <= 1 mm, any environment (availability cost)
-  std::size_t missed_2mm = 0;  ///< records with error > 2 mm it did not flag
+  Rate evaluated;                    ///< selected records it judged
+  Rate false_alarm;                  ///< fired among the negatives
+  Rate detected_1mm;                 ///< fired among records with error > 1 mm
+  Rate detected_2mm;                 ///< fired among records with error > 2 mm
+  Rate alarm_below_1mm;              ///< fired among records with error <= 1 mm, any environment (availability cost)
+  std::size_t missed_2mm = 0;        ///< records with error > 2 mm it did not flag
   double max_missed_error_mm = 0.0;  ///< largest error among records it did not flag (mm)
 };
 
@@ -58,9 +59,9 @@ struct PaperThresholdRow {
 
 /// The paper's experiment (2.5, 3.2): one measurement per dwell of a moved distorter.
 struct PaperExperiment {
-  std::size_t body = 0;             ///< index into the experiment's bodies
-  std::size_t measurements = 0;     ///< dwells with a judged measurement
-  Rate error_above_1mm;             ///< measurements with first-sensor error > 1 mm (paper: 77 %)
+  std::size_t body = 0;                   ///< index into the experiment's bodies
+  std::size_t measurements = 0;           ///< dwells with a judged measurement
+  Rate error_above_1mm;                   ///< measurements with first-sensor error > 1 mm (paper: 77 %)
   std::vector<PaperThresholdRow> table2;  ///< at 0.5, 1.0, 1.5, 2.0 mm
 };
 
@@ -77,7 +78,7 @@ struct DistanceBin {
   double error_sd_mm = 0.0;
   double delta_mean_mm = 0.0;  ///< eq. 4's Delta_det
   double delta_sd_mm = 0.0;
-  double share = 0.0;          ///< n over all records binned
+  double share = 0.0;  ///< n over all records binned
 };
 
 /// Fig. 5: the paper-experiment measurements of `body` binned by distorter-to-sensor distance
@@ -111,7 +112,8 @@ struct RocPoint {
 /// The ROC curve: one point at scale 1 and one at each target false-alarm rate f, with the
 /// scale set to the (1 - f) empirical quantile of the negative scores; sorted by false-alarm
 /// rate. Empty when there are no negatives; target rates outside [0, 1] (or NaN) add no point.
-[[nodiscard]] std::vector<RocPoint> roc_curve(const ScoreSets& scores, std::span<const double> target_false_alarm_rates);
+[[nodiscard]] std::vector<RocPoint> roc_curve(const ScoreSets& scores,
+                                              std::span<const double> target_false_alarm_rates);
 
 /// The combination's score: the largest score of the detectors that judged the record
 /// (-inf when none did).

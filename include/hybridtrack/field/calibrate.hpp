@@ -17,21 +17,21 @@ namespace hybridtrack::field {
 
 /// Settings of `calibrate` (the `hybridtrack calibrate` options).
 struct CalibrateOptions {
-  std::string method = "poly";        ///< nearest (paper eqs. 2-3) | trilinear | poly | rbf
-  double grid_spacing_mm = 50.0;      ///< nearest/trilinear lattice pitch
-  int degree = -1;                    ///< poly: total degree, -1 chosen by cross-validation
-  int max_degree = 6;                 ///< poly: highest degree tried by the selection
-  double lambda = 1e-6;               ///< poly: relative ridge weight
-  double smoothing = 1e-3;            ///< rbf: smoothing weight
-  std::size_t max_centres = 3000;     ///< rbf: largest number of centres
-  int folds = 5;                      ///< k of the k-fold cross-validation (and the poly degree selection)
-  double cv_block_mm = 50.0;          ///< cross-validation holds out cubes of this size (mm); 0: single samples
-  std::uint64_t seed = 1;             ///< seed of the fold shuffle
-  double support_cell_mm = 25.0;      ///< poly/rbf: support-mask cell (mm); 0: the bounding box
-  double volume_margin_mm = 5.0;      ///< readings this close outside the volume count as inside (mm), finite, >= 0
+  std::string method = "poly";     ///< nearest (paper eqs. 2-3) | trilinear | poly | rbf
+  double grid_spacing_mm = 50.0;   ///< nearest/trilinear lattice pitch
+  int degree = -1;                 ///< poly: total degree, -1 chosen by cross-validation
+  int max_degree = 6;              ///< poly: highest degree tried by the selection
+  double lambda = 1e-6;            ///< poly: relative ridge weight
+  double smoothing = 1e-3;         ///< rbf: smoothing weight
+  std::size_t max_centres = 3000;  ///< rbf: largest number of centres
+  int folds = 5;                   ///< k of the k-fold cross-validation (and the poly degree selection)
+  double cv_block_mm = 50.0;       ///< cross-validation holds out cubes of this size (mm); 0: single samples
+  std::uint64_t seed = 1;          ///< seed of the fold shuffle
+  double support_cell_mm = 25.0;   ///< poly/rbf: support-mask cell (mm); 0: the bounding box
+  double volume_margin_mm = 5.0;   ///< readings this close outside the volume count as inside (mm), finite, >= 0
   OutOfVolumePolicy out_of_volume = OutOfVolumePolicy::PassUncorrected;
-  bool robust = false;                ///< LMedS registration, rejected pairs left out of the fit
-  bool orientation = true;            ///< fit the orientation correction when the pairs have orientations
+  bool robust = false;      ///< LMedS registration, rejected pairs left out of the fit
+  bool orientation = true;  ///< fit the orientation correction when the pairs have orientations
 };
 
 /// What `calibrate` produced: the calibration (registration, model, fit report, volume margin,

@@ -28,13 +28,13 @@ namespace hybridtrack::io {
 
 /// One row of a recording: one sensor at one instant.
 struct RecordedReading {
-  std::size_t sensor = 0;                              ///< index into `SensorRecording::sensor_names`
-  bool valid = false;                                  ///< false: the device gave no reading (x,y,z empty/nan)
-  Eigen::Vector3d p_mm = Eigen::Vector3d::Zero();      ///< sensor position in the device's frame (mm)
-  bool has_orientation = false;                        ///< q is meaningful
-  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  ///< R_frame_sensor (unit)
+  std::size_t sensor = 0;                                     ///< index into `SensorRecording::sensor_names`
+  bool valid = false;                                         ///< false: the device gave no reading (x,y,z empty/nan)
+  Eigen::Vector3d p_mm = Eigen::Vector3d::Zero();             ///< sensor position in the device's frame (mm)
+  bool has_orientation = false;                               ///< q is meaningful
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();      ///< R_frame_sensor (unit)
   double quality = std::numeric_limits<double>::quiet_NaN();  ///< device's error figure; NaN when none
-  std::size_t line = 0;                                ///< 1-based source line
+  std::size_t line = 0;                                       ///< 1-based source line
 };
 
 /// The readings of one instant: `SensorRecording::readings[first, first + count)`.
@@ -46,11 +46,11 @@ struct RecordedFrame {
 
 /// A whole recording, rows in file order grouped into frames.
 struct SensorRecording {
-  std::vector<std::string> sensor_names;   ///< in order of first appearance
-  std::vector<RecordedReading> readings;   ///< in file order
-  std::vector<RecordedFrame> frames;       ///< in file (= time) order, each with count >= 1
-  bool has_orientation = false;            ///< the file has the qw,qx,qy,qz columns
-  bool has_quality = false;                ///< the file has a `quality` column
+  std::vector<std::string> sensor_names;  ///< in order of first appearance
+  std::vector<RecordedReading> readings;  ///< in file order
+  std::vector<RecordedFrame> frames;      ///< in file (= time) order, each with count >= 1
+  bool has_orientation = false;           ///< the file has the qw,qx,qy,qz columns
+  bool has_quality = false;               ///< the file has a `quality` column
 
   /// The readings of one frame.
   [[nodiscard]] std::span<const RecordedReading> readings_of(const RecordedFrame& frame) const {
