@@ -161,9 +161,9 @@ int run_detect_scenario(const DetectArgs& a) {
   } else {
     if (!(t_calibrated > 1.0)) {
       fmt::print(stderr,
-                 "error: {}: the environment changes at {:.2f} s, too early for a calibration run; give "
-                 "--calibration or --calibrate-until\n",
-                 a.scenario, t_change);
+                 "error: {}: a calibration run of {:.2f} s is too short (the environment first changes at {:.2f} s); "
+                 "give --calibration, or --calibrate-until longer than 1 s\n",
+                 a.scenario, t_calibrated, t_change);
       return kExitInputError;
     }
     sim::SimulationFileOptions sim_options;

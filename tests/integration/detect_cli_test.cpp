@@ -225,3 +225,53 @@ TEST_F(DetectCli, RealAuroraRecordingStaysQuietAndInjectedFaultsFire) {
 }
 
 }  // namespace
+
+namespace {
+
+class DetectScenarioCli : public Cli {};
+
+TEST_F(DetectScenarioCli, FixedThresholdsReproduceThePapersRuleEndToEnd) {
+  // A short paper-lab run: calibrated on the grid phase only, evaluated for 10 s.
+  const auto r =
+      run(fmt::format("detect --scenario paper-lab --calibrate-until 252 --to 10 --threshold 1.0 --detectors "
+                      "pair-distance,optical-cross-check --quiet --out {}",
+                      path("out")));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto report = read_json("out/report.json");
+  EXPECT_EQ(report["thresholds"]["mode"], "fixed");
+  EXPECT_EQ(report["calibration"]["calibrated_until_s"], 252.0);
+  ASSERT_EQ(report["bodies"].size(), 2u);  // the stylus and the plate
+  EXPECT_EQ(report["bodies"][1]["name"], "Plate");
+  EXPECT_EQ(report["bodies"][1]["detectors"], nlohmann::json::parse(R"(["pair-distance", "optical-cross-check"])"));
+  auto table = hybridtrack::io::CsvTable::read(path("out/detections.csv"));
+  ASSERT_TRUE(table) << table.error().message;
+  const std::size_t c = *table->column("optical-cross-check_threshold");
+  std::size_t judged = 0;
+  for (std::size_t i = 0; i < table->row_count(); ++i) {
+    if (table->cell(i, c).empty()) continue;
+    EXPECT_EQ(*table->number(i, c), 1.0) << "line " << table->line_of(i);
+    ++judged;
+  }
+  EXPECT_GT(judged, 1000u);
+  EXPECT_TRUE(std::filesystem::exists(path("out/calibration.json")));
+  EXPECT_TRUE(std::filesystem::exists(path("out/roc.csv")));
+  EXPECT_NE(read("out/report.md").find("## Targets"), std::string::npos);
+}
+
+TEST_F(DetectScenarioCli, BadScenarioInputIsRefusedNamingTheValue) {
+  auto r = run(fmt::format("detect --scenario no-such-scene --out {}", path("out")));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("no-such-scene"), std::string::npos) << r.output;
+  r = run(fmt::format("detect --scenario paper-lab --calibrate-until 0.5 --out {}", path("out")));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("calibration run of 0.50 s is too short"), std::string::npos) << r.output;
+  r = run(fmt::format("detect --scenario paper-lab --false-alarm-rate 0.9 --out {}", path("out")));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  r = run(fmt::format("detect --scenario paper-lab --cross-check-smoothing 0 --out {}", path("out")));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  r = run(fmt::format("detect --out {}", path("out")));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("exactly one of --scenario and --in"), std::string::npos) << r.output;
+}
+
+}  // namespace
