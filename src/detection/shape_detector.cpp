@@ -6,7 +6,6 @@
 #include <utility>
 
 #include <Eigen/Eigenvalues>
-#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <fmt/format.h>
@@ -16,26 +15,60 @@
 namespace hybridtrack::detection {
 namespace {
 
-/// The proper rotation R minimising sum_i w_i |b_i - R a_i|^2, given the weighted
-/// cross-covariance H = sum_i w_i a_i b_i^T (centred points): Kabsch/Umeyama, R = V D U^T for
-/// H = U S V^T with the reflection correction D. Computed without an iterative SVD: the
-/// eigenvectors v1, v2 of the two largest eigenvalues of H^T H (closed form), u_k = H v_k / s_k,
-/// and both bases completed right-handed (v3 = v1 x v2, u3 = u1 x u2), which makes
-/// R = sum_k v_k u_k^T exactly the reflection-corrected answer whatever the sign of det H,
-/// also when s3 = 0 (three sensors). Needs s2 > 0 (a non-collinear layout).
-Eigen::Matrix3d best_rotation(const Eigen::Matrix3d& H) {
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-  eig.computeDirect(H.transpose() * H);  // eigenvalues ascend
-  const Eigen::Vector3d v1 = eig.eigenvectors().col(2).normalized();
-  Eigen::Vector3d v2 = eig.eigenvectors().col(1);
-  v2 = (v2 - v2.dot(v1) * v1).normalized();
-  const Eigen::Vector3d u1 = (H * v1).normalized();
-  Eigen::Vector3d u2 = H * v2;
-  u2 = (u2 - u2.dot(u1) * u1).normalized();
-  Eigen::Matrix3d V, U;
-  V << v1, v2, v1.cross(v2);
-  U << u1, u2, u1.cross(u2);
-  return V * U.transpose();
+/// The proper rotation minimising sum_i w_i |b_i - R a_i|^2, given the weighted
+/// cross-covariance H = sum_i w_i a_i b_i^T of centred points and an upper bound `e0` of the
+/// answer's sum_i w_i b_i . R a_i (e.g. (sum w |a|^2 + sum w |b|^2) / 2). Horn's unit
+/// quaternion is the eigenvector of the largest eigenvalue of the symmetric traceless 4x4
+/// matrix N(H) (Horn 1987); that eigenvalue is found as the largest root of N's
+/// characteristic polynomial P(x) = x^4 + c2 x^2 + c1 x + c0 (c2 = -2 |H|_F^2,
+/// c1 = -8 det H, c0 = det N) by Newton's method from `e0`, which approaches it from above
+/// without overshooting (P is convex beyond its largest root), and the eigenvector is the
+/// largest column of the adjugate of N - x I (the QCP method, Theobald 2005). The same
+/// answer as Kabsch/Umeyama with the reflection correction, also for three sensors
+/// (rank-2 H), without an iterative SVD. Needs a non-collinear layout (a simple largest
+/// eigenvalue).
+Eigen::Quaterniond best_rotation(const Eigen::Matrix3d& H, double e0) {
+  const double sxx = H(0, 0), sxy = H(0, 1), sxz = H(0, 2);
+  const double syx = H(1, 0), syy = H(1, 1), syz = H(1, 2);
+  const double szx = H(2, 0), szy = H(2, 1), szz = H(2, 2);
+  Eigen::Matrix4d N;
+  N << sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,  //
+      syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,   //
+      szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,  //
+      sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz;
+  const double c2 = -2.0 * H.squaredNorm();
+  const double c1 = -8.0 * H.determinant();
+  const double c0 = N.determinant();
+  double x = e0;
+  for (int k = 0; k < 50; ++k) {
+    const double x2 = x * x;
+    const double p = (x2 + c2) * x2 + c1 * x + c0;
+    const double dp = (4.0 * x2 + 2.0 * c2) * x + c1;
+    if (!(dp > 0.0)) break;  // at a multiple root (not for a valid layout)
+    const double step = p / dp;
+    x -= step;
+    if (std::abs(step) <= 1e-13 * std::abs(x)) break;
+  }
+  // The null vector of M = N - x I: the largest column of adj(M), column j = cofactors of row j.
+  const Eigen::Matrix4d M = N - x * Eigen::Matrix4d::Identity();
+  Eigen::Vector4d best = Eigen::Vector4d::Zero();
+  for (int j = 0; j < 4; ++j) {
+    Eigen::Vector4d col;
+    for (int i = 0; i < 4; ++i) {
+      Eigen::Matrix3d minor;
+      for (int r = 0, rr = 0; r < 4; ++r) {
+        if (r == j) continue;
+        for (int c = 0, cc = 0; c < 4; ++c) {
+          if (c == i) continue;
+          minor(rr, cc++) = M(r, c);
+        }
+        ++rr;
+      }
+      col(i) = ((i + j) % 2 == 0 ? 1.0 : -1.0) * minor.determinant();
+    }
+    if (col.squaredNorm() > best.squaredNorm()) best = col;
+  }
+  return Eigen::Quaterniond(best(0), best(1), best(2), best(3)).normalized();
 }
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -189,6 +222,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
   // Weighted Kabsch/Umeyama: H = sum w (p - c_p)(x - c_x)^T = U S V^T, R = V diag(1, 1, det) U^T.
   Eigen::Matrix3d scatter_body = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  double frame_spread = 0.0;  // sum_i w_i |b_i|^2
   for (std::size_t i = 0; i < count_; ++i) {
     if (std::isnan(sigma2_mm2_[i])) continue;
     const double w = 1.0 / sigma2_mm2_[i];
@@ -196,6 +230,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
     const Eigen::Vector3d b = snapshot.sensors[i].p_mm - c_frame;
     scatter_body.noalias() += w * a * a.transpose();
     H.noalias() += w * a * b.transpose();
+    frame_spread += w * b.squaredNorm();
   }
   // With every sensor valid the layout is the body's, checked in `create` (positive weights
   // do not change the rank); a subset may be collinear.
@@ -206,9 +241,10 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
       return out;  // the valid sensors are collinear: the roll about their line is undetermined
     }
   }
-  const Eigen::Matrix3d R = best_rotation(H);
+  const Eigen::Quaterniond q_fit = best_rotation(H, 0.5 * (scatter_body.trace() + frame_spread));
+  const Eigen::Matrix3d R = q_fit.toRotationMatrix();
   const Eigen::Vector3d t = c_frame - R * c_body;
-  if (auto pose = Pose::from_rotation(R, t, 1e-6)) last_fit_ = *pose;
+  if (auto pose = Pose::from_quaternion(q_fit, t)) last_fit_ = *pose;
 
   // Position part.
   double sum_r2 = 0.0;
@@ -257,7 +293,6 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
       inertia += (a.squaredNorm() * Eigen::Matrix3d::Identity() - a * a.transpose()) / sigma2_mm2_[i];
     }
     const Eigen::Matrix3d C = R * inertia.inverse() * R.transpose();
-    const Eigen::Quaterniond q_fit(R);
     const double q_ori = noise_mode ? q_ori_[tests] : kNaN;
     for (std::size_t i = 0; i < count_; ++i) {
       const SensorReading& s = snapshot.sensors[i];

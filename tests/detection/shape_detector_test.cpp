@@ -133,10 +133,8 @@ TEST(ShapeDetector, FitMatchesRegisterPoints) {
     reg_options.weights = weights;
     auto reg = registration::register_points(body.p_sensor_in_body_mm, fixed, reg_options);
     ASSERT_TRUE(reg) << reg.error().message;
-    // The detector's closed-form eigenvectors agree with the SVD to ~1e-8 (far below the
-    // 0.02-1 mm noise).
     EXPECT_LT(rotation_distance_rad(det->last_fit(), reg->T_fixed_moving), 1e-9);
-    EXPECT_LT(translation_distance_mm(det->last_fit(), reg->T_fixed_moving), 1e-7);
+    EXPECT_LT(translation_distance_mm(det->last_fit(), reg->T_fixed_moving), 1e-9);
     EXPECT_NEAR(d.statistic, reg->fre_rms_mm, 1e-9);
     double chi2 = 0.0;
     for (std::size_t i = 0; i < n; ++i) {

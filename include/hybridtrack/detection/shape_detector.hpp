@@ -49,7 +49,8 @@ enum class ShapeAlarm {
 /// Fit. The body layout p_i (`RigidBody::p_sensor_in_body_mm`) is registered onto the
 /// readings x_i (snapshot frame) by weighted least squares, min sum_i w_i |x_i - R p_i - t|^2
 /// with w_i = 1 / sigma_i^2, sigma_i = `NoiseModel::sigma_mm(range_i)`, in closed form
-/// (Kabsch/Umeyama on the 3x3 weighted covariance, reflection-corrected; the same answer as
+/// (Horn's unit quaternion from the 3x3 weighted covariance, its eigenvalue by Newton's method
+/// on the characteristic polynomial, as in Theobald's QCP; the same answer as
 /// `registration::register_points` with these weights, computed without allocating).
 /// Residuals r_i = |x_i - R p_i - t| (mm).
 ///
