@@ -45,6 +45,10 @@ hybridtrack_test(detection_test
           detection/temporal_detector_test.cpp detection/combined_detector_test.cpp
   DEPS hybridtrack::detection hybridtrack::registration)
 
+hybridtrack_test(fusion_test
+  SOURCES fusion/arbitration_test.cpp
+  DEPS hybridtrack::fusion)
+
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
           io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp

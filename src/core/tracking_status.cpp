@@ -8,13 +8,14 @@
 namespace hybridtrack {
 namespace {
 
-constexpr std::array<std::pair<TrackingStatus, std::string_view>, 6> kNames{{
+constexpr std::array<std::pair<TrackingStatus, std::string_view>, 7> kNames{{
     {TrackingStatus::Invalid, "INVALID"},
     {TrackingStatus::Ok, "OK"},
     {TrackingStatus::Missing, "MISSING"},
     {TrackingStatus::OutOfVolume, "OUT_OF_VOLUME"},
     {TrackingStatus::Distorted, "DISTORTED"},
     {TrackingStatus::Stale, "STALE"},
+    {TrackingStatus::Uncertain, "UNCERTAIN"},
 }};
 
 bool iequals(std::string_view a, std::string_view b) {

@@ -21,7 +21,7 @@ TEST(TrackingStatus, ZeroValueIsInvalidAndNotUsable) {
 
 TEST(TrackingStatus, OnlyOkIsUsable) {
   for (const auto s : {TrackingStatus::Invalid, TrackingStatus::Missing, TrackingStatus::OutOfVolume,
-                       TrackingStatus::Distorted, TrackingStatus::Stale}) {
+                       TrackingStatus::Distorted, TrackingStatus::Stale, TrackingStatus::Uncertain}) {
     EXPECT_FALSE(is_usable(s)) << to_string(s);
   }
   EXPECT_TRUE(is_usable(TrackingStatus::Ok));
@@ -29,7 +29,7 @@ TEST(TrackingStatus, OnlyOkIsUsable) {
 
 TEST(TrackingStatus, NamesRoundTripCaseInsensitive) {
   for (const auto s : {TrackingStatus::Invalid, TrackingStatus::Ok, TrackingStatus::Missing,
-                       TrackingStatus::OutOfVolume, TrackingStatus::Distorted, TrackingStatus::Stale}) {
+                       TrackingStatus::OutOfVolume, TrackingStatus::Distorted, TrackingStatus::Stale, TrackingStatus::Uncertain}) {
     EXPECT_EQ(parse_tracking_status(to_string(s)), s);
   }
   EXPECT_EQ(parse_tracking_status("ok"), TrackingStatus::Ok);

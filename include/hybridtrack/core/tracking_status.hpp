@@ -16,6 +16,7 @@ enum class TrackingStatus : std::uint8_t {
   OutOfVolume,  ///< outside the calibrated or measurement volume; not corrected
   Distorted,    ///< the EM field is distorted here (a detector fired)
   Stale,        ///< the last pose is older than the configured freshness limit
+  Uncertain,    ///< measured, but its error bound exceeds the configured limit
 };
 
 /// Upper-case name as in PLUS files ("OK", "INVALID", "MISSING", "OUT_OF_VOLUME", ...).

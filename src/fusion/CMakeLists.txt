@@ -1,0 +1,5 @@
+hybridtrack_module(fusion
+  SOURCES
+    arbitration.cpp
+  DEPS
+    hybridtrack::core)
