@@ -1,19 +1,28 @@
 #include "hybridtrack/detection/shape_detector.hpp"
 
+#include <fmt/format.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SVD>
 #include <cmath>
 #include <exception>
 #include <optional>
 #include <utility>
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
-#include <Eigen/SVD>
-#include <fmt/format.h>
-
 #include "hybridtrack/detection/quantiles.hpp"
 
 namespace hybridtrack::detection {
 namespace {
+
+/// The 4-D cross product of a, b, c: the vector orthogonal to all three whose entries are
+/// the signed 3x3 minors of the 3x4 matrix [a; b; c] (zero when they are dependent).
+Eigen::Vector4d cross4(const Eigen::Vector4d& a, const Eigen::Vector4d& b, const Eigen::Vector4d& c) {
+  const double m01 = b(0) * c(1) - b(1) * c(0), m02 = b(0) * c(2) - b(2) * c(0), m03 = b(0) * c(3) - b(3) * c(0);
+  const double m12 = b(1) * c(2) - b(2) * c(1), m13 = b(1) * c(3) - b(3) * c(1), m23 = b(2) * c(3) - b(3) * c(2);
+  return Eigen::Vector4d(a(1) * m23 - a(2) * m13 + a(3) * m12, -(a(0) * m23 - a(2) * m03 + a(3) * m02),
+                         a(0) * m13 - a(1) * m03 + a(3) * m01, -(a(0) * m12 - a(1) * m02 + a(2) * m01));
+}
 
 /// The proper rotation minimising sum_i w_i |b_i - R a_i|^2, given the weighted
 /// cross-covariance H = sum_i w_i a_i b_i^T of centred points and an upper bound `e0` of the
@@ -49,24 +58,13 @@ Eigen::Quaterniond best_rotation(const Eigen::Matrix3d& H, double e0) {
     x -= step;
     if (std::abs(step) <= 1e-13 * std::abs(x)) break;
   }
-  // The null vector of M = N - x I: the largest column of adj(M), column j = cofactors of row j.
+  // The null vector of M = N - x I: the largest column of adj(M). Column j is the 4-D cross
+  // product of the other three rows (orthogonal to them, so to every row when M has rank 3).
   const Eigen::Matrix4d M = N - x * Eigen::Matrix4d::Identity();
   Eigen::Vector4d best = Eigen::Vector4d::Zero();
   for (int j = 0; j < 4; ++j) {
-    Eigen::Vector4d col;
-    for (int i = 0; i < 4; ++i) {
-      Eigen::Matrix3d minor;
-      for (int r = 0, rr = 0; r < 4; ++r) {
-        if (r == j) continue;
-        for (int c = 0, cc = 0; c < 4; ++c) {
-          if (c == i) continue;
-          minor(rr, cc++) = M(r, c);
-        }
-        ++rr;
-      }
-      col(i) = ((i + j) % 2 == 0 ? 1.0 : -1.0) * minor.determinant();
-    }
-    if (col.squaredNorm() > best.squaredNorm()) best = col;
+    const Eigen::Vector4d v = cross4(M.row((j + 1) % 4), M.row((j + 2) % 4), M.row((j + 3) % 4));
+    if (v.squaredNorm() > best.squaredNorm()) best = v;
   }
   return Eigen::Quaterniond(best(0), best(1), best(2), best(3)).normalized();
 }
