@@ -30,6 +30,7 @@ hybridtrack_test(registration_test
           registration/pivot_calibration_test.cpp
           registration/hand_eye_test.cpp
           registration/offset_search_test.cpp
+          registration/temporal_calibration_test.cpp
   DEPS hybridtrack::registration)
 
 hybridtrack_test(field_test
@@ -64,7 +65,7 @@ add_dependencies(cli_test hybridtrack)
 
 hybridtrack_test(sim_test
   SOURCES sim/em_field_test.cpp sim/em_solver_test.cpp sim/occluders_test.cpp sim/optical_tracker_test.cpp
-          sim/scene_file_test.cpp sim/trajectory_test.cpp sim/world_test.cpp
+          sim/scene_file_test.cpp sim/trajectory_test.cpp sim/world_test.cpp sim/temporal_offset_test.cpp
   DEPS hybridtrack::sim)
 target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

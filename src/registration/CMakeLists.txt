@@ -5,5 +5,6 @@ hybridtrack_module(registration
     pivot_calibration.cpp
     point_registration.cpp
     robust_registration.cpp
+    temporal_calibration.cpp
   DEPS
     hybridtrack::core)

@@ -1,0 +1,182 @@
+#include "hybridtrack/registration/temporal_calibration.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+namespace hybridtrack::registration {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+Result<void> check_series(const char* name, std::span<const double> t, std::span<const Eigen::Vector3d> p) {
+  if (t.size() != p.size()) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("{} series has {} times but {} positions", name, t.size(), p.size()));
+  }
+  if (t.size() < 2) return fail(ErrorCode::InvalidArgument, fmt::format("{} series has fewer than 2 samples", name));
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    if (!std::isfinite(t[i]) || !p[i].allFinite()) {
+      return fail(ErrorCode::InvalidArgument, fmt::format("{} series: sample {} is not finite", name, i));
+    }
+    if (i > 0 && !(t[i] > t[i - 1])) {
+      return fail(
+          ErrorCode::InvalidArgument,
+          fmt::format("{} series: time {} s at sample {} does not increase (previous {} s)", name, t[i], i, t[i - 1]));
+    }
+  }
+  return {};
+}
+
+/// Positions on the grid t0 + k step, k < count; NaN where the series has no sample within
+/// max_gap_s on both sides.
+std::vector<Eigen::Vector3d> resample(std::span<const double> t, std::span<const Eigen::Vector3d> p, double t0,
+                                      double step, std::size_t count, double max_gap_s) {
+  std::vector<Eigen::Vector3d> out(count, Eigen::Vector3d::Constant(kNaN));
+  std::size_t j = 0;  // t[j] <= tau < t[j + 1], advanced monotonically
+  for (std::size_t k = 0; k < count; ++k) {
+    const double tau = t0 + static_cast<double>(k) * step;
+    if (tau < t.front() || tau > t.back()) continue;
+    while (j + 1 < t.size() && t[j + 1] <= tau) ++j;
+    if (j + 1 >= t.size()) {
+      if (tau == t.back()) out[k] = p.back();
+      continue;
+    }
+    const double gap = t[j + 1] - t[j];
+    if (gap > max_gap_s) continue;
+    const double s = (tau - t[j]) / gap;
+    out[k] = (1.0 - s) * p[j] + s * p[j + 1];
+  }
+  return out;
+}
+
+/// Speeds |p[k + h] - p[k - h]| / (2 h step) on the same grid; NaN where either end is missing.
+std::vector<double> speeds(const std::vector<Eigen::Vector3d>& p, std::size_t h, double step) {
+  std::vector<double> v(p.size(), kNaN);
+  for (std::size_t k = h; k + h < p.size(); ++k) {
+    const Eigen::Vector3d d = p[k + h] - p[k - h];
+    if (d.allFinite()) v[k] = d.norm() / (2.0 * static_cast<double>(h) * step);
+  }
+  return v;
+}
+
+double standard_deviation(const std::vector<double>& v) {
+  double n = 0.0, sum = 0.0, sum2 = 0.0;
+  for (const double x : v) {
+    if (std::isnan(x)) continue;
+    n += 1.0;
+    sum += x;
+    sum2 += x * x;
+  }
+  if (n < 2.0) return 0.0;
+  return std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0)));
+}
+
+}  // namespace
+
+bool TemporalCalibrationReport::usable() const {
+  return degeneracy().empty();
+}
+
+std::string TemporalCalibrationReport::degeneracy() const {
+  if (std::min(reference_speed_sd_mm_s, moving_speed_sd_mm_s) < min_speed_sd_mm_s) {
+    return fmt::format("too little motion: speed sd {:.2f} / {:.2f} mm/s, below {:.2f}", reference_speed_sd_mm_s,
+                       moving_speed_sd_mm_s, min_speed_sd_mm_s);
+  }
+  if (!(correlation >= min_correlation)) {
+    return fmt::format("weak correlation {:.3f} at the peak, below {:.3f}", correlation, min_correlation);
+  }
+  if (at_search_edge) return fmt::format("the peak is at the edge of the search range ({:.4f} s)", lag_s);
+  return {};
+}
+
+Result<TemporalCalibrationReport> estimate_time_offset(std::span<const double> reference_t_s,
+                                                       std::span<const Eigen::Vector3d> reference_p_mm,
+                                                       std::span<const double> moving_t_s,
+                                                       std::span<const Eigen::Vector3d> moving_p_mm,
+                                                       const TemporalCalibrationOptions& o) {
+  const auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
+  if (!positive(o.max_lag_s))
+    return fail(ErrorCode::InvalidArgument, fmt::format("max_lag_s {} is not finite and > 0", o.max_lag_s));
+  if (!positive(o.step_s) || o.step_s > o.max_lag_s) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("step_s {} is not finite, > 0 and <= max_lag_s", o.step_s));
+  }
+  if (!positive(o.speed_window_s)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("speed_window_s {} is not finite and > 0", o.speed_window_s));
+  }
+  if (!positive(o.max_gap_s))
+    return fail(ErrorCode::InvalidArgument, fmt::format("max_gap_s {} is not finite and > 0", o.max_gap_s));
+  if (!(o.min_speed_sd_mm_s >= 0.0) || !std::isfinite(o.min_speed_sd_mm_s)) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("min_speed_sd_mm_s {} is not finite and >= 0", o.min_speed_sd_mm_s));
+  }
+  if (!(o.min_correlation > 0.0 && o.min_correlation <= 1.0)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("min_correlation {} is not in (0, 1]", o.min_correlation));
+  }
+  if (auto r = check_series("reference", reference_t_s, reference_p_mm); !r) return std::unexpected(r.error());
+  if (auto r = check_series("moving", moving_t_s, moving_p_mm); !r) return std::unexpected(r.error());
+
+  const double t0 = std::max(reference_t_s.front(), moving_t_s.front());
+  const double t1 = std::min(reference_t_s.back(), moving_t_s.back());
+  if (!(t1 - t0 >= 4.0 * o.max_lag_s)) {
+    return fail(
+        ErrorCode::InvalidArgument,
+        fmt::format("the series overlap for {:.3f} s, less than 4 max_lag_s = {:.3f} s", t1 - t0, 4.0 * o.max_lag_s));
+  }
+  const auto lags = static_cast<std::size_t>(std::llround(o.max_lag_s / o.step_s));
+  const auto count = static_cast<std::size_t>(std::floor((t1 - t0) / o.step_s)) + 1;
+  const std::size_t h =
+      std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(0.5 * o.speed_window_s / o.step_s)));
+
+  // The reference on [t0, t1]; the moving series on the same grid extended by the lags.
+  const std::vector<double> ref =
+      speeds(resample(reference_t_s, reference_p_mm, t0, o.step_s, count, o.max_gap_s), h, o.step_s);
+  const double m0 = t0 - static_cast<double>(lags) * o.step_s;
+  const std::vector<double> mov =
+      speeds(resample(moving_t_s, moving_p_mm, m0, o.step_s, count + 2 * lags, o.max_gap_s), h, o.step_s);
+
+  TemporalCalibrationReport report;
+  report.min_speed_sd_mm_s = o.min_speed_sd_mm_s;
+  report.min_correlation = o.min_correlation;
+  report.reference_speed_sd_mm_s = standard_deviation(ref);
+  report.moving_speed_sd_mm_s = standard_deviation(mov);
+
+  // Normalised cross-correlation over the grid points both series have, per lag.
+  std::vector<double> ncc(2 * lags + 1, -std::numeric_limits<double>::infinity());
+  std::vector<std::size_t> used(ncc.size(), 0);
+  for (std::size_t l = 0; l < ncc.size(); ++l) {  // lag (l - lags) steps
+    double n = 0.0, sx = 0.0, sy = 0.0, sxx = 0.0, syy = 0.0, sxy = 0.0;
+    for (std::size_t k = 0; k < count; ++k) {
+      const double x = ref[k];
+      const double y = mov[k + l];
+      if (std::isnan(x) || std::isnan(y)) continue;
+      n += 1.0;
+      sx += x;
+      sy += y;
+      sxx += x * x;
+      syy += y * y;
+      sxy += x * y;
+    }
+    used[l] = static_cast<std::size_t>(n);
+    if (n < 0.5 * static_cast<double>(count)) continue;  // too little overlap at this lag
+    const double vx = n * sxx - sx * sx, vy = n * syy - sy * sy;
+    if (vx > 0.0 && vy > 0.0) ncc[l] = (n * sxy - sx * sy) / std::sqrt(vx * vy);
+  }
+  const auto peak = static_cast<std::size_t>(std::max_element(ncc.begin(), ncc.end()) - ncc.begin());
+  double offset = 0.0;  // sub-step refinement by a parabola through the peak and its neighbours
+  if (peak > 0 && peak + 1 < ncc.size() && std::isfinite(ncc[peak - 1]) && std::isfinite(ncc[peak + 1])) {
+    const double denom = ncc[peak - 1] - 2.0 * ncc[peak] + ncc[peak + 1];
+    if (denom < 0.0) offset = std::clamp(0.5 * (ncc[peak - 1] - ncc[peak + 1]) / denom, -0.5, 0.5);
+  }
+  report.lag_s = (static_cast<double>(peak) - static_cast<double>(lags) + offset) * o.step_s;
+  report.correlation = std::isfinite(ncc[peak]) ? ncc[peak] : 0.0;
+  report.samples = used[peak];
+  report.at_search_edge = peak == 0 || peak + 1 == ncc.size();
+  return report;
+}
+
+}  // namespace hybridtrack::registration
