@@ -33,10 +33,6 @@
 
 namespace hybridtrack::app {
 
-nlohmann::json number_or_null_json(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-}
-
 namespace {
 
 /// The calibration pairs of a simulation run: pairs.csv (dwells, the paper's protocol) when
@@ -262,7 +258,7 @@ int run_detect_scenario(const DetectArgs& a) {
       {"scenario", name},
       {"seed_calibration", seed_calibration},
       {"seed_evaluation", seed_evaluation},
-      {"environment_first_changes_s", std::isfinite(t_change) ? nlohmann::json(t_change) : nlohmann::json(nullptr)},
+      {"environment_first_changes_s", finite_or_null(t_change)},
       {"calibration",
        {{"file", calibration_source},
         {"method", calibration.method()},
@@ -278,8 +274,8 @@ int run_detect_scenario(const DetectArgs& a) {
         {"optical_sigma_mm", options.optical_sigma_mm},
         {"cross_check_smoothing", options.cross_check_smoothing},
         {"calibration_residual_mm", options.calibration_residual_mm},
-        {"quality_threshold", number_or_null_json(options.quality_threshold)},
-        {"quality_learned_at_rate", number_or_null_json(quality_rate)},
+        {"quality_threshold", finite_or_null(options.quality_threshold)},
+        {"quality_learned_at_rate", finite_or_null(quality_rate)},
         {"paper_threshold_mm", options.paper_threshold_mm}}},
       {"em_period_s", experiment->em_period_s},
       {"optical_period_s", experiment->optical_period_s},

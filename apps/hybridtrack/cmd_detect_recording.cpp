@@ -226,7 +226,7 @@ int run_detect_recording(const DetectArgs& a) {
     per.push_back({{"detector", combined->detector(k).name()},
                    {"judged", judged[k]},
                    {"alarms", alarms[k]},
-                   {"alarm_rate", number_or_null_json(rate)}});
+                   {"alarm_rate", finite_or_null(rate)}});
     fmt::print("  {:<16} judged {:>7}, alarms {:>7} ({:.2f} %)\n", combined->detector(k).name(), judged[k], alarms[k],
                100.0 * rate);
   }

@@ -44,7 +44,7 @@ struct ErrorSet {
 };
 
 nlohmann::json summary_json(const Summary& s) {
-  const auto v = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  const auto v = finite_or_null;
   return {{"count", s.count}, {"mean", v(s.mean)}, {"sd", v(s.sd)}, {"median", v(s.median)},
           {"p95", v(s.p95)},  {"max", v(s.max)}};
 }
@@ -53,7 +53,7 @@ nlohmann::json set_json(const ErrorSet& e) {
   const Summary eu = summarize(e.euclidean);
   const Summary x = summarize(e.dx), y = summarize(e.dy), z = summarize(e.dz);
   const Summary a = summarize(e.angle_deg);
-  const auto v = [](double d) { return std::isfinite(d) ? nlohmann::json(d) : nlohmann::json(nullptr); };
+  const auto v = finite_or_null;
   return {{"euclidean_mean_mm", v(eu.mean)},   {"euclidean_sd_mm", v(eu.sd)},    {"euclidean_median_mm", v(eu.median)},
           {"euclidean_p95_mm", v(eu.p95)},     {"euclidean_max_mm", v(eu.max)},  {"dx_mean_mm", v(x.mean)},
           {"dx_sd_mm", v(x.sd)},               {"dy_mean_mm", v(y.mean)},        {"dy_sd_mm", v(y.sd)},

@@ -34,7 +34,4 @@ struct DetectArgs {
 /// `detect --in FILE --body BODY` (cmd_detect_recording.cpp).
 int run_detect_recording(const DetectArgs& args);
 
-/// A finite number, or null.
-nlohmann::json number_or_null_json(double v);
-
 }  // namespace hybridtrack::app

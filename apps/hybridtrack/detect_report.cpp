@@ -31,12 +31,8 @@ constexpr double kTargetDetection2mmNoOptical = 0.90;
 /// The false-alarm rates the ROC curves are sampled at.
 constexpr std::array<double, 12> kRocRates = {0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8};
 
-nlohmann::json number_or_null(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-}
-
 nlohmann::json to_json(const experiments::Rate& r) {
-  return {{"hits", r.hits}, {"total", r.total}, {"rate", number_or_null(r.value())}};
+  return {{"hits", r.hits}, {"total", r.total}, {"rate", finite_or_null(r.value())}};
 }
 
 nlohmann::json to_json(const experiments::DetectorPerformance& p) {
@@ -57,10 +53,10 @@ nlohmann::json to_json(const std::vector<experiments::DistanceBin>& bins) {
                  {"to_mm", b.to_mm},
                  {"n", b.n},
                  {"share", b.share},
-                 {"error_mean_mm", number_or_null(b.error_mean_mm)},
-                 {"error_sd_mm", number_or_null(b.error_sd_mm)},
-                 {"delta_mean_mm", number_or_null(b.delta_mean_mm)},
-                 {"delta_sd_mm", number_or_null(b.delta_sd_mm)}});
+                 {"error_mean_mm", finite_or_null(b.error_mean_mm)},
+                 {"error_sd_mm", finite_or_null(b.error_sd_mm)},
+                 {"delta_mean_mm", finite_or_null(b.delta_mean_mm)},
+                 {"delta_sd_mm", finite_or_null(b.delta_sd_mm)}});
   }
   return a;
 }

@@ -1,5 +1,7 @@
 #include "json_output.hpp"
 
+#include <cmath>
+
 #include <fmt/core.h>
 
 #include "hybridtrack/io/text_file.hpp"
@@ -13,6 +15,8 @@ nlohmann::json to_json_row_major(const Pose& T) {
     for (int c = 0; c < 4; ++c) out.push_back(M(r, c));
   return out;
 }
+
+nlohmann::json finite_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
 nlohmann::json to_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }
 

@@ -14,6 +14,8 @@ namespace hybridtrack::app {
 
 /// A 4x4 transform as 16 numbers, row-major.
 nlohmann::json to_json_row_major(const Pose& T);
+/// A finite number as itself, NaN or +-inf as null (JSON has no such numbers).
+nlohmann::json finite_or_null(double v);
 /// A 3-vector as 3 numbers.
 nlohmann::json to_json(const Eigen::Vector3d& v);
 /// Prints a 4x4 transform to stdout, one row per line (rotation 6 decimals, mm 4).
