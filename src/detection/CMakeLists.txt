@@ -2,6 +2,7 @@ find_package(Boost 1.74 REQUIRED)  # Boost.Math quantiles (header-only)
 
 hybridtrack_module(detection
   SOURCES
+    body_snapshot.cpp
     combined_detector.cpp
     noise_model.cpp
     device_quality_detector.cpp

@@ -9,24 +9,11 @@
 #include "hybridtrack/detection/quantiles.hpp"
 
 namespace hybridtrack::detection {
-namespace {
-
-bool usable(const SensorReading& r) {
-  return r.valid && r.p_mm.allFinite();
-}
-
-}  // namespace
 
 Result<std::unique_ptr<OpticalCrossCheckDetector>> OpticalCrossCheckDetector::create(
     const RigidBody& body, const OpticalCrossCheckOptions& options) {
+  if (auto r = validate_position_count(body); !r) return std::unexpected(r.error());
   const std::size_t n = body.p_sensor_in_body_mm.size();
-  if (n == 0) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("body '{}' has no sensor positions", body.name));
-  }
-  if (body.sensors.size() != n) {
-    return fail(ErrorCode::InvalidArgument,
-                fmt::format("body '{}' names {} sensors but gives {} positions", body.name, body.sensors.size(), n));
-  }
   for (std::size_t i = 0; i < n; ++i) {
     if (!body.p_sensor_in_body_mm[i].allFinite()) {
       return fail(ErrorCode::InvalidArgument,
@@ -83,7 +70,7 @@ Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
   Decision d;
   if (!snapshot.T_frame_body_optical || snapshot.sensors.size() != p_sensor_in_body_mm_.size()) return d;
   std::size_t valid = 0;
-  for (const SensorReading& r : snapshot.sensors) valid += usable(r) ? 1 : 0;
+  for (const SensorReading& r : snapshot.sensors) valid += r.has_position() ? 1 : 0;
   if (valid == 0) return d;
 
   const Pose& T_opt_body = *snapshot.T_frame_body_optical;
@@ -96,7 +83,7 @@ Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
   double max_error = 0.0;
   for (std::size_t i = 0; i < snapshot.sensors.size(); ++i) {
     const SensorReading& r = snapshot.sensors[i];
-    if (!usable(r)) continue;
+    if (!r.has_position()) continue;
     const Eigen::Vector3d p_predicted = T_opt_body * p_sensor_in_body_mm_[i];
     const Eigen::Vector3d e = r.p_mm - p_predicted;
     const double error = e.norm();

@@ -77,7 +77,7 @@ Decision PairDistanceDetector::evaluate(const BodySnapshot& snapshot) {
   if (snapshot.sensors.size() != sensor_count_) return out;
   const SensorReading& a = snapshot.sensors[i_];
   const SensorReading& b = snapshot.sensors[j_];
-  if (!a.valid || !b.valid || !a.p_mm.allFinite() || !b.p_mm.allFinite()) return out;
+  if (!a.has_position() || !b.has_position()) return out;
 
   const double distance = (b.p_mm - a.p_mm).norm();
   last_distance_mm_ = distance;

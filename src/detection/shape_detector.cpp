@@ -203,7 +203,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
   Eigen::Vector3d c_frame = Eigen::Vector3d::Zero();
   for (std::size_t i = 0; i < count_; ++i) {
     const SensorReading& s = snapshot.sensors[i];
-    if (!s.valid || !s.p_mm.allFinite()) continue;
+    if (!s.has_position()) continue;
     const double sigma = options_.noise.sigma_mm(s.range_mm);
     sigma2_mm2_[i] = sigma * sigma;
     const double w = 1.0 / sigma2_mm2_[i];

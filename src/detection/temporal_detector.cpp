@@ -9,24 +9,11 @@
 #include "hybridtrack/detection/quantiles.hpp"
 
 namespace hybridtrack::detection {
-namespace {
-
-bool usable(const SensorReading& r) {
-  return r.valid && r.p_mm.allFinite();
-}
-
-}  // namespace
 
 Result<std::unique_ptr<TemporalDetector>> TemporalDetector::create(const RigidBody& body,
                                                                    const TemporalOptions& options) {
+  if (auto r = validate_position_count(body); !r) return std::unexpected(r.error());
   const std::size_t n = body.p_sensor_in_body_mm.size();
-  if (n == 0) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("body '{}' has no sensor positions", body.name));
-  }
-  if (body.sensors.size() != n) {
-    return fail(ErrorCode::InvalidArgument,
-                fmt::format("body '{}' names {} sensors but gives {} positions", body.name, body.sensors.size(), n));
-  }
   if (auto r = validate(options.noise); !r) return std::unexpected(r.error());
   if (auto r = validate(options.threshold); !r) return std::unexpected(r.error());
   if (!std::isfinite(options.max_acceleration_mm_s2) || options.max_acceleration_mm_s2 < 0.0) {
@@ -65,7 +52,7 @@ void TemporalDetector::reset() {
 }
 
 bool TemporalDetector::testable(const History& h, const SensorReading& reading, double t_s) const {
-  return usable(reading) && h.count == 2 && t_s > h.t_s[0] && t_s - h.t_s[0] <= options_.max_gap_s;
+  return reading.has_position() && h.count == 2 && t_s > h.t_s[0] && t_s - h.t_s[0] <= options_.max_gap_s;
 }
 
 Decision TemporalDetector::evaluate(const BodySnapshot& snapshot) {
@@ -83,7 +70,7 @@ Decision TemporalDetector::evaluate(const BodySnapshot& snapshot) {
   double step_statistic = 0.0, step_threshold = 0.0;
   for (std::size_t i = 0; i < history_.size(); ++i) {
     const SensorReading& r = snapshot.sensors[i];
-    if (!usable(r)) continue;  // history kept: the gap test catches staleness
+    if (!r.has_position()) continue;  // history kept: the gap test catches staleness
     History& h = history_[i];
     const double sigma = options_.noise.sigma_mm(r.range_mm);
     if (testable(h, r, t)) {

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/pose.hpp"
 
 namespace hybridtrack::detection {
@@ -27,6 +28,11 @@ struct RigidBody {
   std::vector<Eigen::Quaterniond> q_body_sensor;
 };
 
+/// Checks that `body` gives one position per sensor name and at least one; the message
+/// names the body and the counts. (Detectors add their own needs: finite positions, a
+/// sensor count, a non-collinear layout.)
+[[nodiscard]] Result<void> validate_position_count(const RigidBody& body);
+
 /// One EM sensor reading of a snapshot. Default-constructed it is invalid.
 struct SensorReading {
   bool valid = false;                                  ///< false: the device gave no usable pose
@@ -37,6 +43,9 @@ struct SensorReading {
   /// The device's own quality figure (Aurora's error value, the simulator's field-fit
   /// residual); NaN when the device gives none.
   double device_quality = std::numeric_limits<double>::quiet_NaN();
+
+  /// Valid, with a finite position: what the position checks can use.
+  [[nodiscard]] bool has_position() const { return valid && p_mm.allFinite(); }
 };
 
 /// The EM sensors of one body at one instant, plus the optical pose when available.
