@@ -44,6 +44,7 @@ hybridtrack_test(detection_test
           detection/pair_distance_detector_test.cpp detection/shape_detector_test.cpp
           detection/optical_cross_check_detector_test.cpp detection/device_quality_detector_test.cpp
           detection/temporal_detector_test.cpp detection/combined_detector_test.cpp
+          detection/detector_set_test.cpp
   DEPS hybridtrack::detection hybridtrack::registration)
 
 hybridtrack_test(fusion_test

@@ -15,11 +15,7 @@
 
 #include "commands.hpp"
 #include "detect_args.hpp"
-#include "hybridtrack/detection/combined_detector.hpp"
-#include "hybridtrack/detection/device_quality_detector.hpp"
-#include "hybridtrack/detection/pair_distance_detector.hpp"
-#include "hybridtrack/detection/shape_detector.hpp"
-#include "hybridtrack/detection/temporal_detector.hpp"
+#include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
 #include "hybridtrack/io/body_file.hpp"
@@ -104,43 +100,16 @@ int run_detect_recording(const DetectArgs& a) {
     fmt::print(stderr, "error: none of the chosen detectors applies to this body and recording\n");
     return kExitUsage;
   }
-  detection::ThresholdPolicy policy;
-  policy.fixed = a.threshold_mm;
-  policy.false_alarm_rate = a.false_alarm_rate / count;
-
-  std::vector<std::unique_ptr<detection::Detector>> detectors;
-  const auto add = [&](auto made, std::string_view what) -> bool {
-    if (!made) {
-      fmt::print(stderr, "error: {}: {}: {}\n", a.body_path, what, made.error().message);
-      return false;
-    }
-    detectors.push_back(std::move(*made));
-    return true;
-  };
-  bool ok = true;
-  if (use_pair) {
-    detection::PairDistanceOptions o;
-    o.threshold = policy;
-    o.noise = noise;
-    ok = ok && add(detection::PairDistanceDetector::create(body, o), "pair-distance");
-  }
-  if (use_shape) {
-    detection::ShapeOptions o;
-    o.threshold = policy;
-    o.noise = noise;
-    ok = ok && add(detection::ShapeDetector::create(body, o), "shape");
-  }
-  if (use_quality) ok = ok && add(detection::DeviceQualityDetector::create(*a.quality_threshold), "device-quality");
-  if (use_temporal) {
-    detection::TemporalOptions o;
-    o.threshold = policy;
-    o.noise = noise;
-    ok = ok && add(detection::TemporalDetector::create(body, o), "temporal");
-  }
-  if (!ok) return kExitInputError;
-  auto combined = detection::CombinedDetector::create(std::move(detectors));
+  detection::DetectorSetOptions set;
+  set.fixed_threshold_mm = a.threshold_mm;
+  set.noise = noise;
+  set.false_alarm_rate.fill(a.false_alarm_rate / count);
+  set.detectors = (use_pair ? 1u << 0 : 0u) | (use_shape ? 1u << 1 : 0u) | (use_quality ? 1u << 3 : 0u) |
+                  (use_temporal ? 1u << 4 : 0u);
+  if (a.quality_threshold) set.quality_threshold = *a.quality_threshold;
+  auto combined = detection::make_detector_set(body, set);
   if (!combined) {
-    fmt::print(stderr, "error: {}\n", combined.error().message);
+    fmt::print(stderr, "error: {}: {}\n", a.body_path, combined.error().message);
     return kExitInputError;
   }
 

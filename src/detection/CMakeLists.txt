@@ -4,6 +4,7 @@ hybridtrack_module(detection
   SOURCES
     body_snapshot.cpp
     combined_detector.cpp
+    detector_set.cpp
     noise_model.cpp
     device_quality_detector.cpp
     optical_cross_check_detector.cpp

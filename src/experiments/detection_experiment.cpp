@@ -10,11 +10,8 @@
 #include <variant>
 
 #include "hybridtrack/detection/combined_detector.hpp"
-#include "hybridtrack/detection/device_quality_detector.hpp"
-#include "hybridtrack/detection/optical_cross_check_detector.hpp"
 #include "hybridtrack/detection/pair_distance_detector.hpp"
 #include "hybridtrack/detection/shape_detector.hpp"
-#include "hybridtrack/detection/temporal_detector.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
 #include "hybridtrack/sim/em_solver.hpp"
 
@@ -31,10 +28,32 @@ bool same_pose(const Pose& a, const Pose& b) {
   return translation_distance_mm(a, b) <= kSameTranslationMm && rotation_distance_rad(a, b) <= kSameRotationRad;
 }
 
-/// T_em_distorter of distorter `d` at `t_s`.
-Pose em_pose_of_distorter(const sim::SimulatedWorld& world, std::size_t d, double t_s) {
-  return world.T_world_em(t_s).inverse() * world.scene().distorters[d].T_world_distorter.pose_at(t_s);
-}
+/// The room as the calibration saw it: the emitter in the world and every distorter
+/// relative to the emitter at the reference time.
+class CalibratedEnvironment {
+ public:
+  CalibratedEnvironment(const sim::SimulatedWorld& world, double reference_time_s)
+      : world_(world), T_world_em_(world.T_world_em(reference_time_s)) {
+    for (std::size_t d = 0; d < world.scene().distorters.size(); ++d) {
+      T_em_distorter_.push_back(T_em_distorter(d, reference_time_s));
+    }
+  }
+  /// The emitter has left its reference pose by `t_s`.
+  [[nodiscard]] bool emitter_moved(double t_s) const { return !same_pose(world_.T_world_em(t_s), T_world_em_); }
+  /// Distorter `d` is not where it was relative to the emitter at the reference time.
+  [[nodiscard]] bool distorter_moved(std::size_t d, double t_s) const {
+    return !same_pose(T_em_distorter(d, t_s), T_em_distorter_[d]);
+  }
+  [[nodiscard]] std::size_t distorters() const { return T_em_distorter_.size(); }
+
+ private:
+  [[nodiscard]] Pose T_em_distorter(std::size_t d, double t_s) const {
+    return world_.T_world_em(t_s).inverse() * world_.scene().distorters[d].T_world_distorter.pose_at(t_s);
+  }
+  const sim::SimulatedWorld& world_;
+  Pose T_world_em_;
+  std::vector<Pose> T_em_distorter_;
+};
 
 /// Distance from `p` to a rod's axis segment or a sphere's surface (mm, >= 0).
 double distance_to(const sim::InducedRod& rod, const Eigen::Vector3d& p) {
@@ -168,62 +187,23 @@ namespace {
 
 Result<BodyRun> make_run(const ExperimentBody& b, const DetectionExperimentOptions& o) {
   BodyRun run;
-  std::vector<std::unique_ptr<detection::Detector>> detectors;
-  const auto policy = [&](std::size_t k) {
-    detection::ThresholdPolicy p;
-    p.fixed = o.fixed_threshold_mm;
-    p.false_alarm_rate = b.false_alarm_share[k] > 0.0 ? b.false_alarm_share[k] : o.false_alarm_rate;
-    return p;
-  };
-  const auto add = [&](std::size_t k, auto made) -> Result<void> {
-    if (!made)
-      return std::unexpected(made.error().with_context(fmt::format("{} on {}", kDetectorNames[k], b.body.name)));
-    run.slot[k] = detectors.size();
-    detectors.push_back(std::move(*made));
-    return {};
-  };
-  if (b.active & (1u << kPair)) {
-    detection::PairDistanceOptions po;
-    po.threshold = policy(kPair);
-    po.noise = o.noise;
-    if (auto r = add(kPair, detection::PairDistanceDetector::create(b.body, po)); !r) return std::unexpected(r.error());
-  }
-  if (b.active & (1u << kShape)) {
-    detection::ShapeOptions so;
-    so.threshold = policy(kShape);
-    so.noise = o.noise;
-    auto made = detection::ShapeDetector::create(b.body, so);
-    if (made) run.shape = made->get();
-    if (auto r = add(kShape, std::move(made)); !r) return std::unexpected(r.error());
-  }
-  if (b.active & (1u << kCrossCheck)) {
-    detection::OpticalCrossCheckOptions co;
-    co.threshold = policy(kCrossCheck);
-    co.noise = o.noise;
-    co.optical_sigma_mm = o.optical_sigma_mm;
-    co.calibration_residual_mm = o.calibration_residual_mm;
-    co.smoothing = o.cross_check_smoothing;
-    if (auto r = add(kCrossCheck, detection::OpticalCrossCheckDetector::create(b.body, co)); !r) {
-      return std::unexpected(r.error());
-    }
-  }
-  if (b.active & (1u << kQuality)) {
-    if (auto r = add(kQuality, detection::DeviceQualityDetector::create(o.quality_threshold)); !r) {
-      return std::unexpected(r.error());
-    }
-  }
-  if (b.active & (1u << kTemporal)) {
-    detection::TemporalOptions to;
-    to.threshold = policy(kTemporal);
-    to.noise = o.noise;
-    if (auto r = add(kTemporal, detection::TemporalDetector::create(b.body, to)); !r) return std::unexpected(r.error());
-  }
-  if (detectors.empty()) {
-    return fail(ErrorCode::InvalidArgument, fmt::format("no chosen detector applies to {}", b.body.name));
-  }
-  auto combined = detection::CombinedDetector::create(std::move(detectors));
+  detection::DetectorSetOptions set;
+  set.detectors = b.active;
+  set.fixed_threshold_mm = o.fixed_threshold_mm;
+  set.false_alarm_rate = b.false_alarm_share;
+  set.noise = o.noise;
+  set.optical_sigma_mm = o.optical_sigma_mm;
+  set.calibration_residual_mm = o.calibration_residual_mm;
+  set.cross_check_smoothing = o.cross_check_smoothing;
+  set.quality_threshold = o.quality_threshold;
+  auto combined = detection::make_detector_set(b.body, set);
   if (!combined) return std::unexpected(combined.error());
   run.combined = std::make_unique<detection::CombinedDetector>(std::move(*combined));
+  for (std::size_t i = 0; i < run.combined->size(); ++i) {
+    const detection::Detector& d = run.combined->detector(i);
+    run.slot[detector_index(d.name())] = i;
+    if (const auto* shape = dynamic_cast<const detection::ShapeDetector*>(&d)) run.shape = shape;
+  }
   if (b.body.sensors.size() >= 2) {
     detection::PairDistanceOptions po;
     po.threshold.fixed = o.paper_threshold_mm;
@@ -271,12 +251,6 @@ std::optional<Pose> optical_at(const OpticalTrack& track, double t_s, double max
 
 }  // namespace
 
-std::size_t detector_index(std::string_view name) {
-  for (std::size_t k = 0; k < kDetectorCount; ++k)
-    if (kDetectorNames[k] == name) return k;
-  return kDetectorCount;
-}
-
 detection::NoiseModel noise_model_of(const sim::EmDeviceSpec& em) {
   // The solved position's noise is almost all tangential (two axes of about RMS / sqrt(2)
   // each, the radial one about 0.13 RMS): the isotropic model takes the larger per-axis
@@ -292,17 +266,14 @@ detection::NoiseModel noise_model_of(const sim::EmDeviceSpec& em) {
 }
 
 double first_environment_change_s(const sim::SimulatedWorld& world, double reference_time_s) {
-  const sim::Scene& scene = world.scene();
-  const Pose T_world_em_ref = world.T_world_em(reference_time_s);
-  std::vector<Pose> ref(scene.distorters.size());
-  for (std::size_t d = 0; d < ref.size(); ++d) ref[d] = em_pose_of_distorter(world, d, reference_time_s);
+  const CalibratedEnvironment reference(world, reference_time_s);
   const double dt = world.em_period_s();
   for (std::size_t k = 0;; ++k) {
     const double t = static_cast<double>(k) * dt;
-    if (t >= scene.duration_s) break;
-    if (!same_pose(world.T_world_em(t), T_world_em_ref)) return t;
-    for (std::size_t d = 0; d < ref.size(); ++d) {
-      if (!same_pose(em_pose_of_distorter(world, d, t), ref[d])) return t;
+    if (t >= world.scene().duration_s) break;
+    if (reference.emitter_moved(t)) return t;
+    for (std::size_t d = 0; d < reference.distorters(); ++d) {
+      if (reference.distorter_moved(d, t)) return t;
     }
   }
   return std::numeric_limits<double>::infinity();
@@ -329,15 +300,13 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
   const std::vector<OpticalTrack> optical = record_optical(world, t_end);
   const double max_gap_s = options.max_optical_gap_periods * out.optical_period_s;
 
-  // The reference environment (distorters relative to the emitter, and the emitter) and,
-  // per distorter, its slot in the EM environment (spheres and rods are numbered apart).
-  const Pose T_world_em_ref = world.T_world_em(options.reference_time_s);
-  std::vector<Pose> distorter_ref(scene.distorters.size());
+  // The reference environment and, per distorter, its slot in the EM environment (spheres
+  // and rods are numbered apart).
+  const CalibratedEnvironment reference(world, options.reference_time_s);
   std::vector<std::size_t> env_slot(scene.distorters.size());
   {
     std::size_t spheres = 0, rods = 0;
     for (std::size_t d = 0; d < scene.distorters.size(); ++d) {
-      distorter_ref[d] = em_pose_of_distorter(world, d, options.reference_time_s);
       env_slot[d] = std::holds_alternative<sim::InducedSphere>(scene.distorters[d].shape) ? spheres++ : rods++;
     }
   }
@@ -349,7 +318,7 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
     for (std::size_t d = 0; d < scene.distorters.size(); ++d) {
       for (const sim::Dwell& dw : scene.distorters[d].T_world_distorter.dwells()) {
         const double mid = 0.5 * (dw.t_begin_s + dw.t_end_s);
-        if (same_pose(em_pose_of_distorter(world, d, mid), distorter_ref[d])) continue;
+        if (!reference.distorter_moved(d, mid)) continue;
         dwell_cycles.emplace_back(static_cast<std::size_t>(std::llround(mid / out.em_period_s)), number++);
       }
     }
@@ -371,10 +340,10 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
     world.em_cycle(t, em);  // every cycle from 0, so the noise stream and histories are the device's
     if (t < options.t_from_s) continue;
 
-    const bool emitter_moved = !same_pose(world.T_world_em(t), T_world_em_ref);
+    const bool emitter_moved = reference.emitter_moved(t);
     bool as_calibrated = !emitter_moved;
     for (std::size_t d = 0; d < moved.size(); ++d) {
-      moved[d] = !same_pose(em_pose_of_distorter(world, d, t), distorter_ref[d]);
+      moved[d] = reference.distorter_moved(d, t);
       if (moved[d]) as_calibrated = false;
     }
     std::int32_t dwell = -1;

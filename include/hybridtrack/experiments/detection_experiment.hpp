@@ -22,6 +22,7 @@
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/detection/body_snapshot.hpp"
+#include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/detection/noise_model.hpp"
 #include "hybridtrack/field/calibration.hpp"
 #include "hybridtrack/sim/world.hpp"
@@ -29,12 +30,9 @@
 namespace hybridtrack::experiments {
 
 /// The detectors the experiment knows, in this order (bit k of `DetectionRecord::reasons`).
-inline constexpr std::array<std::string_view, 5> kDetectorNames = {"pair-distance", "shape", "optical-cross-check",
-                                                                   "device-quality", "temporal"};
-inline constexpr std::size_t kDetectorCount = kDetectorNames.size();
-
-/// Index of a detector name in `kDetectorNames`; kDetectorCount when unknown.
-[[nodiscard]] std::size_t detector_index(std::string_view name);
+using detection::detector_index;
+using detection::kDetectorCount;
+using detection::kDetectorNames;
 
 /// Settings of `run_detection_experiment`.
 struct DetectionExperimentOptions {
