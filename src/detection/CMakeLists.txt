@@ -13,4 +13,5 @@ hybridtrack_module(detection
     temporal_detector.cpp
   DEPS
     hybridtrack::core
+    hybridtrack::registration
     Boost::headers)

@@ -11,63 +11,10 @@
 #include <utility>
 
 #include "hybridtrack/detection/quantiles.hpp"
+#include "hybridtrack/registration/quaternion_fit.hpp"
 
 namespace hybridtrack::detection {
 namespace {
-
-/// The 4-D cross product of a, b, c: the vector orthogonal to all three whose entries are
-/// the signed 3x3 minors of the 3x4 matrix [a; b; c] (zero when they are dependent).
-Eigen::Vector4d cross4(const Eigen::Vector4d& a, const Eigen::Vector4d& b, const Eigen::Vector4d& c) {
-  const double m01 = b(0) * c(1) - b(1) * c(0), m02 = b(0) * c(2) - b(2) * c(0), m03 = b(0) * c(3) - b(3) * c(0);
-  const double m12 = b(1) * c(2) - b(2) * c(1), m13 = b(1) * c(3) - b(3) * c(1), m23 = b(2) * c(3) - b(3) * c(2);
-  return Eigen::Vector4d(a(1) * m23 - a(2) * m13 + a(3) * m12, -(a(0) * m23 - a(2) * m03 + a(3) * m02),
-                         a(0) * m13 - a(1) * m03 + a(3) * m01, -(a(0) * m12 - a(1) * m02 + a(2) * m01));
-}
-
-/// The proper rotation minimising sum_i w_i |b_i - R a_i|^2, given the weighted
-/// cross-covariance H = sum_i w_i a_i b_i^T of centred points and an upper bound `e0` of the
-/// answer's sum_i w_i b_i . R a_i (e.g. (sum w |a|^2 + sum w |b|^2) / 2). Horn's unit
-/// quaternion is the eigenvector of the largest eigenvalue of the symmetric traceless 4x4
-/// matrix N(H) (Horn 1987); that eigenvalue is found as the largest root of N's
-/// characteristic polynomial P(x) = x^4 + c2 x^2 + c1 x + c0 (c2 = -2 |H|_F^2,
-/// c1 = -8 det H, c0 = det N) by Newton's method from `e0`, which approaches it from above
-/// without overshooting (P is convex beyond its largest root), and the eigenvector is the
-/// largest column of the adjugate of N - x I (the QCP method, Theobald 2005). The same
-/// answer as Kabsch/Umeyama with the reflection correction, also for three sensors
-/// (rank-2 H), without an iterative SVD. Needs a non-collinear layout (a simple largest
-/// eigenvalue).
-Eigen::Quaterniond best_rotation(const Eigen::Matrix3d& H, double e0) {
-  const double sxx = H(0, 0), sxy = H(0, 1), sxz = H(0, 2);
-  const double syx = H(1, 0), syy = H(1, 1), syz = H(1, 2);
-  const double szx = H(2, 0), szy = H(2, 1), szz = H(2, 2);
-  Eigen::Matrix4d N;
-  N << sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,  //
-      syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,   //
-      szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,  //
-      sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz;
-  const double c2 = -2.0 * H.squaredNorm();
-  const double c1 = -8.0 * H.determinant();
-  const double c0 = N.determinant();
-  double x = e0;
-  for (int k = 0; k < 50; ++k) {
-    const double x2 = x * x;
-    const double p = (x2 + c2) * x2 + c1 * x + c0;
-    const double dp = (4.0 * x2 + 2.0 * c2) * x + c1;
-    if (!(dp > 0.0)) break;  // at a multiple root (not for a valid layout)
-    const double step = p / dp;
-    x -= step;
-    if (std::abs(step) <= 1e-13 * std::abs(x)) break;
-  }
-  // The null vector of M = N - x I: the largest column of adj(M). Column j is the 4-D cross
-  // product of the other three rows (orthogonal to them, so to every row when M has rank 3).
-  const Eigen::Matrix4d M = N - x * Eigen::Matrix4d::Identity();
-  Eigen::Vector4d best = Eigen::Vector4d::Zero();
-  for (int j = 0; j < 4; ++j) {
-    const Eigen::Vector4d v = cross4(M.row((j + 1) % 4), M.row((j + 2) % 4), M.row((j + 3) % 4));
-    if (v.squaredNorm() > best.squaredNorm()) best = v;
-  }
-  return Eigen::Quaterniond(best(0), best(1), best(2), best(3)).normalized();
-}
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -239,7 +186,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
       return out;  // the valid sensors are collinear: the roll about their line is undetermined
     }
   }
-  const Eigen::Quaterniond q_fit = best_rotation(H, 0.5 * (scatter_body.trace() + frame_spread));
+  const Eigen::Quaterniond q_fit = registration::best_rotation(H, 0.5 * (scatter_body.trace() + frame_spread));
   const Eigen::Matrix3d R = q_fit.toRotationMatrix();
   const Eigen::Vector3d t = c_frame - R * c_body;
   if (auto pose = Pose::from_quaternion(q_fit, t)) last_fit_ = *pose;

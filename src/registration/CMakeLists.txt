@@ -4,6 +4,7 @@ hybridtrack_module(registration
     offset_search.cpp
     pivot_calibration.cpp
     point_registration.cpp
+    quaternion_fit.cpp
     robust_registration.cpp
     temporal_calibration.cpp
   DEPS
