@@ -8,6 +8,8 @@ hybridtrack_module(io
     pose_series.cpp
     sensor_recording_csv.cpp
     body_file.cpp
+    run_config.cpp
   DEPS
     hybridtrack::core
     nlohmann_json::nlohmann_json)
+target_link_libraries(hybridtrack_io PRIVATE tomlplusplus::tomlplusplus)

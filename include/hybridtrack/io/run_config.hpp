@@ -1,0 +1,95 @@
+#pragma once
+/// The configuration file of `hybridtrack run` (TOML; commented example in
+/// `configs/hybridtrack.toml`, reference in docs/configuration.md). Every key is optional:
+/// an empty file, like no file, runs the embedded default (the simulated `or-case` with a
+/// start-up calibration and fused tracking of all its tools). Unknown keys and bad values
+/// are errors that name the key and its line.
+///
+/// Tunables left out keep the library's defaults, so the file only says what it changes:
+/// those fields are `std::optional` here.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "hybridtrack/core/error.hpp"
+
+namespace hybridtrack::io {
+
+/// [simulation]: the simulated devices (the drivers issue adds real ones).
+struct SimulationConfig {
+  std::string scenario = "or-case";    ///< built-in scenario name or scene file path
+  std::optional<std::uint64_t> seed;   ///< noise seed of the run; unset: the scene's seed + 1
+  double speed = 1.0;                  ///< real-time factor (> 0), or 0: as fast as possible
+};
+
+/// [calibration]: the EM-to-optical calibration the EM readings are corrected with.
+struct CalibrationConfig {
+  /// A calibration file (`hybridtrack calibrate`); empty: fit one at start-up from a
+  /// calibration run of the scenario, or load it from the cache.
+  std::string file;
+  std::string method = "poly";  ///< field model of the start-up fit: nearest | trilinear | poly | rbf
+  /// Folder of cached start-up calibrations; empty: $XDG_CACHE_HOME/hybridtrack (or
+  /// ~/.cache/hybridtrack); "none": always fit, never cache.
+  std::string cache_dir;
+};
+
+/// [devices.optical] and [devices.em]: how each device's samples are put on one clock.
+struct DeviceConfig {
+  /// Host receive time minus measurement time (s, >= 0); unset: the device's own figure
+  /// (the simulator's) or, for EM with `calibrate_latency`, estimated.
+  std::optional<double> latency_s;
+};
+
+/// [fusion]: the per-tool estimator (fields as `fusion::FusionOptions`).
+struct FusionConfig {
+  std::string mode = "fused";          ///< "fused" (Kalman filter) or "arbitration" (the paper's Fig. 1)
+  std::string reference = "optical";   ///< "optical", or the name of a tracked reference tool
+  std::optional<double> error_limit_mm;      ///< a pose with a larger bound is never Ok (mm, > 0)
+  std::optional<double> max_optical_age_s;   ///< an older optical measurement is not current (s, > 0)
+  std::optional<double> max_em_age_s;        ///< an older EM measurement is not current (s, > 0)
+  std::optional<double> missing_after_s;     ///< Stale up to this age, then Missing (s, >= both ages)
+  std::optional<double> handover_s;          ///< time a hand-over jump is spread over (s, >= 0)
+  std::optional<double> bias_time_constant_s;  ///< online EM bias smoothing (s, > 0)
+  /// Estimate the EM latency relative to the optical one from the calibration run by motion
+  /// cross-correlation (temporal calibration) instead of taking it from [devices.em].
+  bool calibrate_latency = false;
+};
+
+/// [tools]: which tools to track.
+struct ToolsConfig {
+  std::vector<std::string> track;  ///< tool names; empty: every tool of the scenario
+};
+
+/// [output]: what the run shows and writes.
+struct OutputConfig {
+  /// "auto" (live view on a terminal, a line per second otherwise), "live", "lines", "none".
+  std::string view = "auto";
+  std::string poses_csv;     ///< every served pose with status, source, bound (and truth); empty: none
+  std::string summary_json;  ///< the run's summary; empty: none
+};
+
+/// A whole configuration file.
+struct RunConfig {
+  SimulationConfig simulation;
+  CalibrationConfig calibration;
+  DeviceConfig optical;
+  DeviceConfig em;
+  FusionConfig fusion;
+  ToolsConfig tools;
+  OutputConfig output;
+  std::optional<double> duration_s;  ///< [run] duration_s: stop after this (s, > 0); unset: the scenario's end
+};
+
+/// Parses a configuration from TOML text; `source` names it in messages. Errors are
+/// "SOURCE: line N: KEY: what" (Parse for syntax, unknown keys and wrong types;
+/// InvalidArgument for values out of their domain, e.g. an unknown mode).
+[[nodiscard]] Result<RunConfig> parse_run_config(std::string_view text, std::string_view source);
+
+/// Reads and parses a configuration file (NotFound / Io when it cannot be read).
+[[nodiscard]] Result<RunConfig> read_run_config(const std::filesystem::path& path);
+
+}  // namespace hybridtrack::io

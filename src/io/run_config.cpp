@@ -1,0 +1,410 @@
+#include "hybridtrack/io/run_config.hpp"
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include <cmath>
+#include <cstdint>
+#include <exception>
+#include <initializer_list>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <utility>
+
+#include "hybridtrack/io/text_file.hpp"
+
+namespace hybridtrack::io {
+namespace {
+
+/// Thrown inside this file only, caught in `parse_run_config`: a problem with its full message.
+struct RunConfigError {
+  Error error;
+};
+
+/// Domain of a number.
+enum class Domain { Any, Positive, NonNegative };
+
+std::string child(std::string_view path, std::string_view key) {
+  return path.empty() ? std::string(key) : fmt::format("{}.{}", path, key);
+}
+
+std::string element(std::string_view path, std::size_t index) {
+  return fmt::format("{}[{}]", path, index);
+}
+
+std::string_view type_name(const toml::node& node) {
+  switch (node.type()) {
+    case toml::node_type::table:
+      return "table";
+    case toml::node_type::array:
+      return "array";
+    case toml::node_type::string:
+      return "string";
+    case toml::node_type::integer:
+      return "integer";
+    case toml::node_type::floating_point:
+      return "floating-point number";
+    case toml::node_type::boolean:
+      return "boolean";
+    case toml::node_type::date:
+      return "date";
+    case toml::node_type::time:
+      return "time";
+    case toml::node_type::date_time:
+      return "date-time";
+    case toml::node_type::none:
+      break;
+  }
+  return "nothing";
+}
+
+/// The value as it would appear in the file (arrays abbreviated, tables as "{...}").
+std::string value_text(const toml::node& node) {
+  if (const auto* s = node.as_string()) return fmt::format("\"{}\"", s->get());
+  if (const auto* i = node.as_integer()) return fmt::format("{}", i->get());
+  if (const auto* f = node.as_floating_point()) {
+    std::string text = fmt::format("{}", f->get());
+    // Keep a float recognisable as one ("5.0", not "5"), as it was written.
+    if (text.find_first_of(".eEni") == std::string::npos) text += ".0";
+    return text;
+  }
+  if (const auto* b = node.as_boolean()) return b->get() ? "true" : "false";
+  if (const auto* a = node.as_array()) {
+    std::string out = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      if (i > 0) out += ", ";
+      if (i == 8) {
+        out += "...";
+        break;
+      }
+      out += value_text((*a)[i]);
+    }
+    return out + "]";
+  }
+  if (node.is_table()) return "{...}";
+  std::ostringstream os;
+  if (const auto* d = node.as_date()) os << d->get();
+  if (const auto* t = node.as_time()) os << t->get();
+  if (const auto* dt = node.as_date_time()) os << dt->get();
+  return os.str();
+}
+
+/// "string \"abc\"", "integer 5", "array [1, 2]".
+std::string describe(const toml::node& node) {
+  if (node.is_table()) return "a table";
+  return fmt::format("{} {}", type_name(node), value_text(node));
+}
+
+std::uint32_t line_of(const toml::node& node) {
+  return node.source().begin.line;
+}
+
+/// A table being read: the table, its key path ("devices.em") and its line.
+struct Table {
+  const toml::table* table = nullptr;
+  std::string path;
+  std::uint32_t line = 0;
+};
+
+/// Builds a `RunConfig` from a parsed document; every failure throws `RunConfigError`.
+class RunConfigReader {
+ public:
+  explicit RunConfigReader(std::string source) : source_(std::move(source)) {}
+
+  RunConfig read(const toml::table& root) const;
+
+ private:
+  // ---- errors --------------------------------------------------------------------------
+  [[noreturn]] void fail_at(ErrorCode code, std::uint32_t line, std::string_view path, std::string_view what) const {
+    std::string message = source_ + ": ";
+    if (line > 0) message += fmt::format("line {}: ", line);
+    if (!path.empty()) message += fmt::format("{}: ", path);
+    message += what;
+    throw RunConfigError{Error{code, std::move(message)}};
+  }
+
+  /// A value outside its domain: "path: must be <requirement>, got <value>".
+  [[noreturn]] void fail_value(const toml::node& node, std::string_view path, std::string_view requirement) const {
+    fail_at(ErrorCode::InvalidArgument, line_of(node), path,
+            fmt::format("must be {}, got {}", requirement, value_text(node)));
+  }
+
+  /// A value of the wrong kind: "path: expected <what>, got <type> <value>".
+  [[noreturn]] void fail_type(const toml::node& node, std::string_view path, std::string_view expected) const {
+    fail_at(ErrorCode::Parse, line_of(node), path, fmt::format("expected {}, got {}", expected, describe(node)));
+  }
+
+  // ---- tables and keys -----------------------------------------------------------------
+  /// The sub-table `key` of `table`, or nullopt when absent.
+  std::optional<Table> optional_table(const Table& table, std::string_view key) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return std::nullopt;
+    const std::string path = child(table.path, key);
+    const toml::table* sub = node->as_table();
+    if (sub == nullptr) fail_type(*node, path, "a table");
+    return Table{sub, path, line_of(*node)};
+  }
+
+  /// Fails on the first key of `table` not in `allowed`, naming it, its line and the allowed keys.
+  void check_keys(const Table& table, std::initializer_list<std::string_view> allowed) const {
+    for (const auto& [key, value] : *table.table) {
+      bool known = false;
+      for (const std::string_view name : allowed) known = known || key.str() == name;
+      if (known) continue;
+      std::string list;
+      for (const std::string_view name : allowed) list += (list.empty() ? "" : ", ") + std::string(name);
+      std::uint32_t line = key.source().begin.line;
+      if (line == 0) line = line_of(value);
+      fail_at(ErrorCode::Parse, line, child(table.path, key.str()),
+              fmt::format("unknown key (allowed here: {})", list));
+    }
+  }
+
+  static const toml::node* find(const Table& table, std::string_view key) { return table.table->get(key); }
+
+  // ---- scalars -------------------------------------------------------------------------
+  double number(const toml::node& node, const std::string& path, Domain domain) const {
+    double value = 0.0;
+    if (const auto* i = node.as_integer()) {
+      value = static_cast<double>(i->get());
+    } else if (const auto* f = node.as_floating_point()) {
+      value = f->get();
+    } else {
+      fail_type(node, path, "a number");
+    }
+    if (!std::isfinite(value)) fail_value(node, path, "a finite number");
+    if (domain == Domain::Positive && !(value > 0.0)) fail_value(node, path, "> 0");
+    if (domain == Domain::NonNegative && !(value >= 0.0)) fail_value(node, path, ">= 0");
+    return value;
+  }
+
+  std::optional<double> optional_number(const Table& table, std::string_view key, Domain domain) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return std::nullopt;
+    return number(*node, child(table.path, key), domain);
+  }
+
+  void read_number(const Table& table, std::string_view key, Domain domain, double& out) const {
+    if (std::optional<double> value = optional_number(table, key, domain)) out = *value;
+  }
+
+  std::optional<std::uint64_t> optional_seed(const Table& table, std::string_view key) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return std::nullopt;
+    const std::string path = child(table.path, key);
+    const auto* i = node->as_integer();
+    if (i == nullptr) fail_type(*node, path, "an integer");
+    if (i->get() < 0) fail_value(*node, path, ">= 0");
+    return static_cast<std::uint64_t>(i->get());
+  }
+
+  std::string string(const toml::node& node, const std::string& path) const {
+    const auto* s = node.as_string();
+    if (s == nullptr) fail_type(node, path, "a string");
+    return s->get();
+  }
+
+  std::string non_empty_string(const toml::node& node, const std::string& path) const {
+    std::string value = string(node, path);
+    if (value.empty()) fail_value(node, path, "a non-empty string");
+    return value;
+  }
+
+  /// Sets `out` to the string `key` when present; `non_empty` rejects "".
+  void read_string(const Table& table, std::string_view key, bool non_empty, std::string& out) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return;
+    const std::string path = child(table.path, key);
+    out = non_empty ? non_empty_string(*node, path) : string(*node, path);
+  }
+
+  /// Sets `out` to the string `key` when present; it must be one of `choices`.
+  void read_choice(const Table& table, std::string_view key, std::initializer_list<std::string_view> choices,
+                   std::string& out) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return;
+    const std::string path = child(table.path, key);
+    std::string value = string(*node, path);
+    for (const std::string_view choice : choices) {
+      if (value == choice) {
+        out = std::move(value);
+        return;
+      }
+    }
+    std::string list;
+    std::size_t index = 0;
+    for (const std::string_view choice : choices) {
+      if (index > 0) list += index + 1 == choices.size() ? (choices.size() == 2 ? " or " : ", or ") : ", ";
+      list += fmt::format("\"{}\"", choice);
+      ++index;
+    }
+    fail_value(*node, path, choices.size() == 2 ? list : fmt::format("one of {}", list));
+  }
+
+  void read_bool(const Table& table, std::string_view key, bool& out) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return;
+    const auto* b = node->as_boolean();
+    if (b == nullptr) fail_type(*node, child(table.path, key), "a boolean (true or false)");
+    out = b->get();
+  }
+
+  // ---- sections ------------------------------------------------------------------------
+  void read_run(const Table& table, RunConfig& config) const;
+  void read_simulation(const Table& table, SimulationConfig& config) const;
+  void read_calibration(const Table& table, CalibrationConfig& config) const;
+  void read_devices(const Table& table, RunConfig& config) const;
+  void read_device(const Table& table, DeviceConfig& config) const;
+  void read_fusion(const Table& table, FusionConfig& config) const;
+  void read_tools(const Table& table, ToolsConfig& config) const;
+  void read_output(const Table& table, OutputConfig& config) const;
+
+  std::string source_;
+};
+
+void RunConfigReader::read_run(const Table& table, RunConfig& config) const {
+  check_keys(table, {"duration_s"});
+  config.duration_s = optional_number(table, "duration_s", Domain::Positive);
+}
+
+void RunConfigReader::read_simulation(const Table& table, SimulationConfig& config) const {
+  check_keys(table, {"scenario", "seed", "speed"});
+  read_string(table, "scenario", true, config.scenario);
+  config.seed = optional_seed(table, "seed");
+  read_number(table, "speed", Domain::NonNegative, config.speed);
+}
+
+void RunConfigReader::read_calibration(const Table& table, CalibrationConfig& config) const {
+  check_keys(table, {"file", "method", "cache_dir"});
+  read_string(table, "file", false, config.file);
+  read_choice(table, "method", {"nearest", "trilinear", "poly", "rbf"}, config.method);
+  read_string(table, "cache_dir", false, config.cache_dir);
+}
+
+void RunConfigReader::read_devices(const Table& table, RunConfig& config) const {
+  check_keys(table, {"optical", "em"});
+  if (const std::optional<Table> optical = optional_table(table, "optical")) read_device(*optical, config.optical);
+  if (const std::optional<Table> em = optional_table(table, "em")) read_device(*em, config.em);
+}
+
+void RunConfigReader::read_device(const Table& table, DeviceConfig& config) const {
+  check_keys(table, {"latency_s"});
+  config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
+}
+
+void RunConfigReader::read_fusion(const Table& table, FusionConfig& config) const {
+  check_keys(table, {"mode", "reference", "error_limit_mm", "max_optical_age_s", "max_em_age_s", "missing_after_s",
+                     "handover_s", "bias_time_constant_s", "calibrate_latency"});
+  read_choice(table, "mode", {"fused", "arbitration"}, config.mode);
+  read_string(table, "reference", true, config.reference);
+  config.error_limit_mm = optional_number(table, "error_limit_mm", Domain::Positive);
+  config.max_optical_age_s = optional_number(table, "max_optical_age_s", Domain::Positive);
+  config.max_em_age_s = optional_number(table, "max_em_age_s", Domain::Positive);
+  config.missing_after_s = optional_number(table, "missing_after_s", Domain::Positive);
+  config.handover_s = optional_number(table, "handover_s", Domain::NonNegative);
+  config.bias_time_constant_s = optional_number(table, "bias_time_constant_s", Domain::Positive);
+  read_bool(table, "calibrate_latency", config.calibrate_latency);
+
+  // A measurement goes Stale before it goes Missing, never the other way round.
+  if (config.missing_after_s) {
+    const toml::node& missing = *find(table, "missing_after_s");
+    const std::string path = child(table.path, "missing_after_s");
+    for (const auto& [key, age] : {std::pair{std::string_view("max_optical_age_s"), config.max_optical_age_s},
+                                   std::pair{std::string_view("max_em_age_s"), config.max_em_age_s}}) {
+      if (age && *config.missing_after_s < *age) {
+        fail_value(missing, path, fmt::format(">= {} = {}", child(table.path, key), *age));
+      }
+    }
+  }
+}
+
+void RunConfigReader::read_tools(const Table& table, ToolsConfig& config) const {
+  check_keys(table, {"track"});
+  const toml::node* node = find(table, "track");
+  if (node == nullptr) return;
+  const std::string path = child(table.path, "track");
+  const toml::array* array = node->as_array();
+  if (array == nullptr) fail_type(*node, path, "an array of tool names");
+  std::set<std::string> seen;
+  config.track.clear();
+  for (std::size_t i = 0; i < array->size(); ++i) {
+    const toml::node& item = (*array)[i];
+    std::string name = non_empty_string(item, element(path, i));
+    if (!seen.insert(name).second) {
+      fail_at(ErrorCode::InvalidArgument, line_of(item), element(path, i),
+              fmt::format("tool name {} is listed twice", value_text(item)));
+    }
+    config.track.push_back(std::move(name));
+  }
+}
+
+void RunConfigReader::read_output(const Table& table, OutputConfig& config) const {
+  check_keys(table, {"view", "poses_csv", "summary_json"});
+  read_choice(table, "view", {"auto", "live", "lines", "none"}, config.view);
+  read_string(table, "poses_csv", false, config.poses_csv);
+  read_string(table, "summary_json", false, config.summary_json);
+}
+
+RunConfig RunConfigReader::read(const toml::table& root) const {
+  const Table top{&root, "", 0};
+  check_keys(top, {"run", "simulation", "calibration", "devices", "fusion", "tools", "output"});
+  RunConfig config;
+  if (const std::optional<Table> t = optional_table(top, "run")) read_run(*t, config);
+  if (const std::optional<Table> t = optional_table(top, "simulation")) read_simulation(*t, config.simulation);
+  if (const std::optional<Table> t = optional_table(top, "calibration")) read_calibration(*t, config.calibration);
+  if (const std::optional<Table> t = optional_table(top, "devices")) read_devices(*t, config);
+  if (const std::optional<Table> t = optional_table(top, "fusion")) read_fusion(*t, config.fusion);
+  if (const std::optional<Table> t = optional_table(top, "tools")) read_tools(*t, config.tools);
+  if (const std::optional<Table> t = optional_table(top, "output")) read_output(*t, config.output);
+  return config;
+}
+
+/// "SOURCE: line N, column M: what" for a TOML syntax error.
+Error syntax_error(std::string_view source, const toml::parse_error& e) {
+  return Error{ErrorCode::Parse, fmt::format("{}: line {}, column {}: {}", source, e.source().begin.line,
+                                             e.source().begin.column, e.description())};
+}
+
+}  // namespace
+
+Result<RunConfig> parse_run_config(std::string_view text, std::string_view source) {
+  try {
+#if TOML_EXCEPTIONS
+    toml::table root;
+    try {
+      root = toml::parse(text, source);
+    } catch (const toml::parse_error& e) {
+      return std::unexpected(syntax_error(source, e));
+    }
+#else
+    toml::parse_result parsed = toml::parse(text, source);
+    if (!parsed) return std::unexpected(syntax_error(source, parsed.error()));
+    const toml::table root = std::move(parsed).table();
+#endif
+    const RunConfigReader reader{std::string(source)};
+    return reader.read(root);
+  } catch (const RunConfigError& e) {
+    return std::unexpected(e.error);
+  } catch (const std::exception& e) {
+    return fail(ErrorCode::Parse, fmt::format("{}: {}", source, e.what()));
+  } catch (...) {
+    return fail(ErrorCode::Parse, fmt::format("{}: unexpected failure while reading the configuration", source));
+  }
+}
+
+Result<RunConfig> read_run_config(const std::filesystem::path& path) {
+  std::error_code ec;
+  const std::filesystem::file_status status = std::filesystem::status(path, ec);
+  if (status.type() == std::filesystem::file_type::not_found) {
+    return fail(ErrorCode::NotFound, fmt::format("{}: no such configuration file", path.string()));
+  }
+  Result<std::string> text = read_text_file(path);
+  if (!text) return std::unexpected(text.error());
+  return parse_run_config(*text, path.string());
+}
+
+}  // namespace hybridtrack::io

@@ -1,0 +1,391 @@
+#include "hybridtrack/io/run_config.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "temp_dir.hpp"
+
+namespace hybridtrack::io {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+/// The error of parsing `text` as "run.toml" (fails the test if it parses), checking its code.
+std::string error_of(const std::string& text, ErrorCode code) {
+  const Result<RunConfig> config = parse_run_config(text, "run.toml");
+  EXPECT_FALSE(config) << text;
+  if (config) return {};
+  EXPECT_EQ(config.error().code, code) << config.error().message;
+  EXPECT_THAT(config.error().message, StartsWith("run.toml: "));
+  return config.error().message;
+}
+
+/// Checks every field of `config` against the defaults of `RunConfig{}`.
+void expect_defaults(const RunConfig& config) {
+  const RunConfig d;
+  EXPECT_EQ(config.duration_s, d.duration_s);
+  EXPECT_EQ(config.simulation.scenario, d.simulation.scenario);
+  EXPECT_EQ(config.simulation.seed, d.simulation.seed);
+  EXPECT_EQ(config.simulation.speed, d.simulation.speed);
+  EXPECT_EQ(config.calibration.file, d.calibration.file);
+  EXPECT_EQ(config.calibration.method, d.calibration.method);
+  EXPECT_EQ(config.calibration.cache_dir, d.calibration.cache_dir);
+  EXPECT_EQ(config.optical.latency_s, d.optical.latency_s);
+  EXPECT_EQ(config.em.latency_s, d.em.latency_s);
+  EXPECT_EQ(config.fusion.mode, d.fusion.mode);
+  EXPECT_EQ(config.fusion.reference, d.fusion.reference);
+  EXPECT_EQ(config.fusion.error_limit_mm, d.fusion.error_limit_mm);
+  EXPECT_EQ(config.fusion.max_optical_age_s, d.fusion.max_optical_age_s);
+  EXPECT_EQ(config.fusion.max_em_age_s, d.fusion.max_em_age_s);
+  EXPECT_EQ(config.fusion.missing_after_s, d.fusion.missing_after_s);
+  EXPECT_EQ(config.fusion.handover_s, d.fusion.handover_s);
+  EXPECT_EQ(config.fusion.bias_time_constant_s, d.fusion.bias_time_constant_s);
+  EXPECT_EQ(config.fusion.calibrate_latency, d.fusion.calibrate_latency);
+  EXPECT_EQ(config.tools.track, d.tools.track);
+  EXPECT_EQ(config.output.view, d.output.view);
+  EXPECT_EQ(config.output.poses_csv, d.output.poses_csv);
+  EXPECT_EQ(config.output.summary_json, d.output.summary_json);
+}
+
+// --- known answers ------------------------------------------------------------------------
+
+TEST(RunConfig, EmptyTextGivesDefaults) {
+  const Result<RunConfig> config = parse_run_config("", "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+  expect_defaults(*config);
+  // The documented defaults themselves, so a changed default is noticed here.
+  EXPECT_EQ(config->simulation.scenario, "or-case");
+  EXPECT_FALSE(config->simulation.seed);
+  EXPECT_EQ(config->simulation.speed, 1.0);
+  EXPECT_EQ(config->calibration.method, "poly");
+  EXPECT_EQ(config->fusion.mode, "fused");
+  EXPECT_EQ(config->fusion.reference, "optical");
+  EXPECT_EQ(config->output.view, "auto");
+  EXPECT_FALSE(config->duration_s);
+}
+
+TEST(RunConfig, EmptyTablesAndCommentsGiveDefaults) {
+  const Result<RunConfig> config = parse_run_config(R"(# nothing set
+[run]
+[simulation]
+[calibration]
+[devices]
+[devices.optical]
+[devices.em]
+[fusion]
+[tools]
+[output]
+)",
+                                                    "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+  expect_defaults(*config);
+}
+
+TEST(RunConfig, FullDocumentSetsEveryField) {
+  const Result<RunConfig> config = parse_run_config(R"(
+[run]
+duration_s = 12.5
+
+[simulation]
+scenario = "paper-lab"
+seed = 42
+speed = 0
+
+[calibration]
+file = "cal/or.json"
+method = "rbf"
+cache_dir = "none"
+
+[devices.optical]
+latency_s = 0.004
+
+[devices.em]
+latency_s = 0.012
+
+[fusion]
+mode = "arbitration"
+reference = "Reference"
+error_limit_mm = 1.5
+max_optical_age_s = 0.04
+max_em_age_s = 0.06
+missing_after_s = 0.75
+handover_s = 0.0
+bias_time_constant_s = 0.8
+calibrate_latency = true
+
+[tools]
+track = ["Stylus", "Reference"]
+
+[output]
+view = "lines"
+poses_csv = "out/poses.csv"
+summary_json = "out/summary.json"
+)",
+                                                    "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+  EXPECT_EQ(config->duration_s, 12.5);
+  EXPECT_EQ(config->simulation.scenario, "paper-lab");
+  EXPECT_EQ(config->simulation.seed, 42u);
+  EXPECT_EQ(config->simulation.speed, 0.0);
+  EXPECT_EQ(config->calibration.file, "cal/or.json");
+  EXPECT_EQ(config->calibration.method, "rbf");
+  EXPECT_EQ(config->calibration.cache_dir, "none");
+  EXPECT_EQ(config->optical.latency_s, 0.004);
+  EXPECT_EQ(config->em.latency_s, 0.012);
+  EXPECT_EQ(config->fusion.mode, "arbitration");
+  EXPECT_EQ(config->fusion.reference, "Reference");
+  EXPECT_EQ(config->fusion.error_limit_mm, 1.5);
+  EXPECT_EQ(config->fusion.max_optical_age_s, 0.04);
+  EXPECT_EQ(config->fusion.max_em_age_s, 0.06);
+  EXPECT_EQ(config->fusion.missing_after_s, 0.75);
+  EXPECT_EQ(config->fusion.handover_s, 0.0);
+  EXPECT_EQ(config->fusion.bias_time_constant_s, 0.8);
+  EXPECT_TRUE(config->fusion.calibrate_latency);
+  EXPECT_EQ(config->tools.track, (std::vector<std::string>{"Stylus", "Reference"}));
+  EXPECT_EQ(config->output.view, "lines");
+  EXPECT_EQ(config->output.poses_csv, "out/poses.csv");
+  EXPECT_EQ(config->output.summary_json, "out/summary.json");
+}
+
+TEST(RunConfig, IntegersAreAcceptedAsNumbers) {
+  const Result<RunConfig> config = parse_run_config(R"(
+run.duration_s = 30
+simulation.speed = 2
+devices.em.latency_s = 0
+fusion.error_limit_mm = 3
+)",
+                                                    "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+  EXPECT_EQ(config->duration_s, 30.0);
+  EXPECT_EQ(config->simulation.speed, 2.0);
+  EXPECT_EQ(config->em.latency_s, 0.0);
+  EXPECT_EQ(config->fusion.error_limit_mm, 3.0);
+}
+
+TEST(RunConfig, EveryMethodModeAndViewIsAccepted) {
+  for (const char* method : {"nearest", "trilinear", "poly", "rbf"}) {
+    const Result<RunConfig> config =
+        parse_run_config(std::string("[calibration]\nmethod = \"") + method + "\"\n", "run.toml");
+    ASSERT_TRUE(config) << config.error().message;
+    EXPECT_EQ(config->calibration.method, method);
+  }
+  for (const char* mode : {"fused", "arbitration"}) {
+    const Result<RunConfig> config = parse_run_config(std::string("[fusion]\nmode = \"") + mode + "\"\n", "run.toml");
+    ASSERT_TRUE(config) << config.error().message;
+    EXPECT_EQ(config->fusion.mode, mode);
+  }
+  for (const char* view : {"auto", "live", "lines", "none"}) {
+    const Result<RunConfig> config = parse_run_config(std::string("[output]\nview = \"") + view + "\"\n", "run.toml");
+    ASSERT_TRUE(config) << config.error().message;
+    EXPECT_EQ(config->output.view, view);
+  }
+}
+
+TEST(RunConfig, MissingAfterAloneIsNotCrossChecked) {
+  // Only keys given in the file are cross-checked; left-out ones are not compared.
+  const Result<RunConfig> config = parse_run_config("[fusion]\nmissing_after_s = 0.01\n", "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+  EXPECT_EQ(config->fusion.missing_after_s, 0.01);
+}
+
+TEST(RunConfig, MissingAfterEqualToTheAgesIsAccepted) {
+  const Result<RunConfig> config =
+      parse_run_config("[fusion]\nmax_optical_age_s = 0.1\nmax_em_age_s = 0.1\nmissing_after_s = 0.1\n", "run.toml");
+  ASSERT_TRUE(config) << config.error().message;
+}
+
+// --- unknown keys -------------------------------------------------------------------------
+
+TEST(RunConfigErrors, UnknownTopLevelKeyNamesKeyAndLine) {
+  const std::string message = error_of("[simulation]\nspeed = 1\n[logging]\nlevel = 2\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 3: logging: unknown key"));
+  EXPECT_THAT(message, HasSubstr("run, simulation, calibration, devices, fusion, tools, output"));
+}
+
+TEST(RunConfigErrors, UnknownTopLevelValueNamesKeyAndLine) {
+  const std::string message = error_of("\n\nverbose = true\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 3: verbose: unknown key"));
+}
+
+TEST(RunConfigErrors, UnknownKeyInTableNamesKeyAndLine) {
+  const std::string message = error_of("[fusion]\nmode = \"fused\"\nerror_limit = 2.0\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 3: fusion.error_limit: unknown key"));
+  EXPECT_THAT(message, HasSubstr("error_limit_mm"));
+}
+
+TEST(RunConfigErrors, UnknownDeviceNamesKeyAndLine) {
+  const std::string message = error_of("[devices.optical]\nlatency_s = 0.0\n[devices.ultrasound]\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 3: devices.ultrasound: unknown key (allowed here: optical, em)"));
+}
+
+TEST(RunConfigErrors, UnknownKeyInDeviceTableNamesKeyAndLine) {
+  const std::string message = error_of("[devices.em]\nlatency_s = 0.01\nlatency_ms = 10\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 3: devices.em.latency_ms: unknown key (allowed here: latency_s)"));
+}
+
+TEST(RunConfigErrors, UnknownKeyInEachTableIsAnError) {
+  for (const char* table : {"run", "simulation", "calibration", "fusion", "tools", "output"}) {
+    const std::string message = error_of(std::string("[") + table + "]\nbogus = 1\n", ErrorCode::Parse);
+    EXPECT_THAT(message, HasSubstr(std::string("line 2: ") + table + ".bogus: unknown key"));
+  }
+}
+
+// --- wrong types --------------------------------------------------------------------------
+
+TEST(RunConfigErrors, StringWhereANumberIsExpected) {
+  const std::string message = error_of("[simulation]\nspeed = \"abc\"\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("line 2: simulation.speed: expected a number, got string \"abc\""));
+}
+
+TEST(RunConfigErrors, WrongTypesNameKeyTypeAndValue) {
+  EXPECT_THAT(error_of("[simulation]\nseed = 1.5\n", ErrorCode::Parse),
+              HasSubstr("line 2: simulation.seed: expected an integer, got floating-point number 1.5"));
+  EXPECT_THAT(error_of("[simulation]\nscenario = 3\n", ErrorCode::Parse),
+              HasSubstr("line 2: simulation.scenario: expected a string, got integer 3"));
+  EXPECT_THAT(error_of("[fusion]\ncalibrate_latency = \"yes\"\n", ErrorCode::Parse),
+              HasSubstr("line 2: fusion.calibrate_latency: expected a boolean (true or false), got string \"yes\""));
+  EXPECT_THAT(error_of("[tools]\ntrack = \"Stylus\"\n", ErrorCode::Parse),
+              HasSubstr("line 2: tools.track: expected an array of tool names, got string \"Stylus\""));
+  EXPECT_THAT(error_of("[tools]\ntrack = [\"Stylus\", 7]\n", ErrorCode::Parse),
+              HasSubstr("line 2: tools.track[1]: expected a string, got integer 7"));
+  EXPECT_THAT(error_of("\nfusion = 3\n", ErrorCode::Parse),
+              HasSubstr("line 2: fusion: expected a table, got integer 3"));
+  EXPECT_THAT(error_of("[devices]\nem = 0.01\n", ErrorCode::Parse),
+              HasSubstr("line 2: devices.em: expected a table, got floating-point number 0.01"));
+}
+
+// --- values out of their domain -----------------------------------------------------------
+
+TEST(RunConfigErrors, NegativeLatency) {
+  EXPECT_THAT(error_of("[devices.optical]\nlatency_s = -0.01\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: devices.optical.latency_s: must be >= 0, got -0.01"));
+}
+
+TEST(RunConfigErrors, UnknownFusionMode) {
+  EXPECT_THAT(error_of("[fusion]\nmode = \"kalman\"\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: fusion.mode: must be \"fused\" or \"arbitration\", got \"kalman\""));
+}
+
+TEST(RunConfigErrors, UnknownCalibrationMethod) {
+  EXPECT_THAT(error_of("[calibration]\nmethod = \"cubic\"\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: calibration.method: must be one of \"nearest\", \"trilinear\", \"poly\", or \"rbf\", "
+                        "got \"cubic\""));
+}
+
+TEST(RunConfigErrors, NegativeSpeed) {
+  EXPECT_THAT(error_of("[simulation]\nspeed = -1\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: simulation.speed: must be >= 0, got -1"));
+}
+
+TEST(RunConfigErrors, DuplicateToolNames) {
+  EXPECT_THAT(
+      error_of("[tools]\ntrack = [\n  \"Stylus\",\n  \"Reference\",\n  \"Stylus\",\n]\n", ErrorCode::InvalidArgument),
+      HasSubstr("line 5: tools.track[2]: tool name \"Stylus\" is listed twice"));
+}
+
+TEST(RunConfigErrors, MissingAfterShorterThanMaxEmAge) {
+  const std::string message =
+      error_of("[fusion]\nmax_em_age_s = 0.2\nmissing_after_s = 0.1\n", ErrorCode::InvalidArgument);
+  EXPECT_THAT(message, HasSubstr("line 3: fusion.missing_after_s: must be >= fusion.max_em_age_s = 0.2, got 0.1"));
+}
+
+TEST(RunConfigErrors, MissingAfterShorterThanMaxOpticalAge) {
+  const std::string message =
+      error_of("[fusion]\nmissing_after_s = 0.1\nmax_optical_age_s = 0.3\n", ErrorCode::InvalidArgument);
+  EXPECT_THAT(message, HasSubstr("line 2: fusion.missing_after_s: must be >= fusion.max_optical_age_s = 0.3"));
+}
+
+TEST(RunConfigErrors, OtherValuesOutOfDomain) {
+  EXPECT_THAT(error_of("[run]\nduration_s = 0\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: run.duration_s: must be > 0, got 0"));
+  EXPECT_THAT(error_of("[simulation]\nseed = -1\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: simulation.seed: must be >= 0, got -1"));
+  EXPECT_THAT(error_of("[simulation]\nscenario = \"\"\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: simulation.scenario: must be a non-empty string, got \"\""));
+  EXPECT_THAT(error_of("[simulation]\nspeed = nan\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: simulation.speed: must be a finite number, got nan"));
+  EXPECT_THAT(error_of("[fusion]\nreference = \"\"\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: fusion.reference: must be a non-empty string"));
+  EXPECT_THAT(error_of("[fusion]\nerror_limit_mm = 0.0\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: fusion.error_limit_mm: must be > 0, got 0.0"));
+  EXPECT_THAT(error_of("[fusion]\nhandover_s = -0.1\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: fusion.handover_s: must be >= 0, got -0.1"));
+  EXPECT_THAT(error_of("[fusion]\nbias_time_constant_s = 0\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: fusion.bias_time_constant_s: must be > 0, got 0"));
+  EXPECT_THAT(error_of("[tools]\ntrack = [\"\"]\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: tools.track[0]: must be a non-empty string"));
+  EXPECT_THAT(
+      error_of("[output]\nview = \"fancy\"\n", ErrorCode::InvalidArgument),
+      HasSubstr("line 2: output.view: must be one of \"auto\", \"live\", \"lines\", or \"none\", got \"fancy\""));
+}
+
+// --- syntax -------------------------------------------------------------------------------
+
+TEST(RunConfigErrors, SyntaxErrorReportsItsLine) {
+  const std::string message = error_of("[simulation]\nspeed = 1.0\nscenario = \"or-case\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("run.toml: line 3"));
+}
+
+TEST(RunConfigErrors, RedefinedKeyIsASyntaxError) {
+  const std::string message = error_of("[simulation]\nspeed = 1.0\nspeed = 2.0\n", ErrorCode::Parse);
+  EXPECT_THAT(message, HasSubstr("run.toml: line 3"));
+}
+
+// --- files --------------------------------------------------------------------------------
+
+TEST(RunConfigFile, MissingFileIsNotFound) {
+  const testing::TempDir dir;
+  const std::filesystem::path path = dir / "absent.toml";
+  const Result<RunConfig> config = read_run_config(path);
+  ASSERT_FALSE(config);
+  EXPECT_EQ(config.error().code, ErrorCode::NotFound) << config.error().message;
+  EXPECT_THAT(config.error().message, HasSubstr(path.string()));
+}
+
+TEST(RunConfigFile, DirectoryIsAnIoError) {
+  const testing::TempDir dir;
+  const Result<RunConfig> config = read_run_config(dir.path());
+  ASSERT_FALSE(config);
+  EXPECT_EQ(config.error().code, ErrorCode::Io) << config.error().message;
+}
+
+TEST(RunConfigFile, ErrorsNameThePath) {
+  const testing::TempDir dir;
+  const std::filesystem::path path = dir / "run.toml";
+  {
+    std::ofstream out(path);
+    out << "[output]\nview = \"lines\"\ncolour = true\n";
+  }
+  const Result<RunConfig> config = read_run_config(path);
+  ASSERT_FALSE(config);
+  EXPECT_EQ(config.error().code, ErrorCode::Parse);
+  EXPECT_THAT(config.error().message, StartsWith(path.string() + ": line 3: output.colour: unknown key"));
+}
+
+TEST(RunConfigFile, ReadsAFile) {
+  const testing::TempDir dir;
+  const std::filesystem::path path = dir / "run.toml";
+  {
+    std::ofstream out(path);
+    out << "[tools]\ntrack = [\"Stylus\"]\n";
+  }
+  const Result<RunConfig> config = read_run_config(path);
+  ASSERT_TRUE(config) << config.error().message;
+  EXPECT_EQ(config->tools.track, std::vector<std::string>{"Stylus"});
+}
+
+TEST(RunConfigFile, ShippedExampleGivesTheDefaults) {
+  const std::filesystem::path path = std::filesystem::path(HYBRIDTRACK_SOURCE_DIR) / "configs" / "hybridtrack.toml";
+  const Result<RunConfig> config = read_run_config(path);
+  ASSERT_TRUE(config) << config.error().message;
+  expect_defaults(*config);
+}
+
+}  // namespace
+}  // namespace hybridtrack::io
