@@ -54,8 +54,9 @@ hybridtrack_test(fusion_test
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
           io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp
-          io/body_file_test.cpp
+          io/body_file_test.cpp io/run_config_test.cpp
   DEPS hybridtrack::io)
+target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
@@ -99,4 +100,5 @@ add_dependencies(detection_scenario_test hybridtrack)
 
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
+          experiments/scenario_calibration_test.cpp
   DEPS hybridtrack::experiments)

@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <unordered_map>
@@ -23,35 +24,15 @@
 #include "detect_report.hpp"
 #include "hybridtrack/detection/device_quality_detector.hpp"
 #include "hybridtrack/experiments/detection_experiment.hpp"
-#include "hybridtrack/field/calibrate.hpp"
+#include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
-#include "hybridtrack/io/calibration_csv.hpp"
 #include "hybridtrack/io/csv_table.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
-#include "hybridtrack/sim/simulation_files.hpp"
 #include "json_output.hpp"
 
 namespace hybridtrack::app {
 
 namespace {
-
-/// The calibration pairs of a simulation run: pairs.csv (dwells, the paper's protocol) when
-/// it has rows, else freehand.csv (slow motion). Not both: the free-hand rows include tools
-/// parked far outside the working volume, which would stretch the calibrated volume there.
-Result<io::CalibrationPairs> read_run_pairs(const std::filesystem::path& dir, std::string& used) {
-  for (const char* name : {"pairs.csv", "freehand.csv"}) {
-    const std::filesystem::path path = dir / name;
-    if (!std::filesystem::exists(path)) continue;
-    auto table = io::CsvTable::read(path);
-    if (!table) return std::unexpected(table.error());
-    if (table->row_count() == 0) continue;
-    used = path.string();
-    return io::calibration_pairs_from_table(*table);
-  }
-  return fail(ErrorCode::NotFound, fmt::format("{}: the calibration run has no pairs (no dwells and no slow "
-                                               "free-hand motion of a tool with LEDs and EM sensors)",
-                                               dir.string()));
-}
 
 /// Per EM cycle and body of the calibration run, the largest field-fit residual of the Ok
 /// sensors (em.csv): the distortion-free statistic of the device-quality detector.
@@ -106,7 +87,7 @@ int run_detect_scenario(const DetectArgs& a) {
   const std::uint64_t seed_evaluation = scene->seed + 1;
   sim::Scene evaluation_scene = *scene;
   evaluation_scene.seed = seed_evaluation;
-  auto calibration_world = sim::SimulatedWorld::create(std::move(*scene));
+  auto calibration_world = sim::SimulatedWorld::create(*scene);
   if (!calibration_world) {
     fmt::print(stderr, "error: {}: {}\n", a.scenario, calibration_world.error().message);
     return kExitInputError;
@@ -122,8 +103,6 @@ int run_detect_scenario(const DetectArgs& a) {
 
   // 1. The environment the calibration sees: everything before the first change.
   const double t_change = experiments::first_environment_change_s(*calibration_world);
-  const double duration = calibration_world->scene().duration_s;
-  const double t_calibrated = a.calibrate_until_s ? *a.calibrate_until_s : std::min(t_change, duration);
   if (a.calibrate_until_s && *a.calibrate_until_s > t_change) {
     fmt::print(stderr,
                "warning: --calibrate-until {} s is after the environment first changes ({:.2f} s): the "
@@ -144,6 +123,7 @@ int run_detect_scenario(const DetectArgs& a) {
   // 2. The calibration: given, or fitted to a run of the calibrated environment.
   field::Calibration calibration;
   std::string calibration_source;
+  double t_calibrated = std::numeric_limits<double>::quiet_NaN();  // end of the calibration run (s)
   std::optional<double> quality_threshold = a.quality_threshold;
   const std::filesystem::path run_dir = out_dir / "calibration-run";
   if (!a.calibration_path.empty()) {
@@ -155,42 +135,17 @@ int run_detect_scenario(const DetectArgs& a) {
     calibration = std::move(*cal);
     calibration_source = a.calibration_path;
   } else {
-    if (!(t_calibrated > 1.0)) {
-      fmt::print(stderr,
-                 "error: {}: a calibration run of {:.2f} s is too short (the environment first changes at {:.2f} s); "
-                 "give --calibration, or --calibrate-until longer than 1 s\n",
-                 a.scenario, t_calibrated, t_change);
-      return kExitInputError;
-    }
-    sim::SimulationFileOptions sim_options;
-    sim_options.out_dir = run_dir;
-    sim_options.duration_s = t_calibrated;
-    auto summary = sim::write_simulation(*calibration_world, sim_options);
-    if (!summary) {
-      fmt::print(stderr, "error: calibration run: {}\n", summary.error().message);
-      return kExitInputError;
-    }
-    std::string pairs_file;
-    auto pairs = read_run_pairs(run_dir, pairs_file);
-    if (!pairs) {
-      fmt::print(stderr, "error: {}\n", pairs.error().message);
-      return kExitInputError;
-    }
-    field::CalibrateOptions co;
-    co.method = a.method;
-    auto fitted = field::calibrate(*pairs, co);
+    experiments::ScenarioCalibrationOptions co;
+    co.calibrate.method = a.method;
+    co.calibrate_until_s = a.calibrate_until_s;
+    co.run_dir = run_dir;
+    auto fitted = experiments::calibrate_scenario(*scene, co);
     if (!fitted) {
-      fmt::print(stderr, "error: calibration: {}\n", fitted.error().message);
-      return kExitInputError;
+      fmt::print(stderr, "error: {}\n", fitted.error().message);
+      return fitted.error().code == ErrorCode::Degenerate ? kExitNotUsable : kExitInputError;
     }
-    if (!fitted->usable()) {
-      fmt::print(stderr, "error: calibration: {}\n", fitted->degeneracy());
-      return kExitNotUsable;
-    }
+    t_calibrated = fitted->calibrated_until_s;
     calibration = std::move(fitted->calibration);
-    calibration.em_device = fmt::format("sim:{}", name);
-    calibration.optical_device = fmt::format("sim:{}", name);
-    calibration.source = pairs_file;
     calibration_source = (out_dir / "calibration.json").string();
     if (auto w = field::write_calibration_file(out_dir / "calibration.json", calibration); !w) {
       fmt::print(stderr, "error: {}\n", w.error().message);
