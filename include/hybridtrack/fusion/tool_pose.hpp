@@ -11,6 +11,15 @@
 
 namespace hybridtrack::fusion {
 
+/// Warnings a served pose carries (bits of `ToolPose::flags`), whatever its status.
+enum ToolPoseFlag : std::uint32_t {
+  kFlagOccluded = 1u << 0,           ///< the tool has LEDs but the optical tracker has no current pose of it
+  kFlagEmDistorted = 1u << 1,        ///< the newest EM pose was flagged by a distortion detector
+  kFlagEmOutOfVolume = 1u << 2,      ///< the newest EM pose is outside the calibrated volume
+  kFlagRegistrationDrift = 1u << 3,  ///< the EM-optical residual changed suddenly: registration may be broken
+  kFlagHandOver = 1u << 4,           ///< a source change is being smoothed out (included in the bound)
+};
+
 /// One served pose of one tool. Default-constructed it is `Invalid`, from no source.
 struct ToolPose {
   std::uint32_t tool = 0;  ///< tool index in the session
@@ -22,6 +31,7 @@ struct ToolPose {
   double error_bound_mm = std::numeric_limits<double>::infinity();
   /// t_s minus the time of the measurement the pose comes from (s); +inf without one.
   double age_s = std::numeric_limits<double>::infinity();
+  std::uint32_t flags = 0;  ///< `ToolPoseFlag` bits
 };
 
 }  // namespace hybridtrack::fusion

@@ -1,0 +1,128 @@
+#include "hybridtrack/fusion/em_bias.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+namespace hybridtrack::fusion {
+namespace {
+
+Eigen::Quaterniond exp_rotation(const Eigen::Vector3d& r) {
+  const double angle = r.norm();
+  if (angle < 1e-12) return Eigen::Quaterniond(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z()).normalized();
+  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
+}
+
+Eigen::Vector3d log_rotation(Eigen::Quaterniond q) {
+  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
+  const double s = q.vec().norm();
+  if (s < 1e-12) return 2.0 * q.vec();
+  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
+}
+
+}  // namespace
+
+Result<void> validate(const EmBiasOptions& o) {
+  for (const auto& [v, name] :
+       {std::pair{o.time_constant_s, "time_constant_s"}, std::pair{o.bound_sigmas, "bound_sigmas"},
+        std::pair{o.jump_sigmas, "jump_sigmas"}, std::pair{o.calm_sigmas, "calm_sigmas"}, std::pair{o.settle_s, "settle_s"},
+        std::pair{o.drift_mm_s, "drift_mm_s"}, std::pair{o.gradient, "gradient"},
+        std::pair{o.length_scale_mm, "length_scale_mm"}}) {
+    if (!(std::isfinite(v) && v > 0.0)) {
+      return fail(ErrorCode::InvalidArgument, fmt::format("bias {} {} is not finite and > 0", name, v));
+    }
+  }
+  if (o.jump_count < 1) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("bias jump_count {} is not >= 1", o.jump_count));
+  }
+  return {};
+}
+
+void EmBiasTracker::reset() {
+  *this = EmBiasTracker(options_);
+}
+
+void EmBiasTracker::restart(double t_s, const Eigen::Vector3d& r_p, const Eigen::Vector3d& r_r) {
+  started_ = true;
+  trusted_ = false;
+  settled_since_s_ = t_s;
+  b_p_ = r_p;
+  b_r_ = r_r;
+  anchor_mm_ = p_last_mm_;
+  rate_mm_s_.setZero();
+  last_innovation_sigmas_ = 0.0;
+  var_mm2_ = 0.0;
+  weight_sum_sq_ = 1.0;
+  unusual_in_row_ = 0;
+}
+
+BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const Pose& T_em, double sigma_optical_mm,
+                                       double sigma_em_mm) {
+  BiasObservation out;
+  const Eigen::Vector3d r_p = T_optical.translation() - T_em.translation();
+  const Eigen::Vector3d r_r = log_rotation(T_optical.rotation() * T_em.rotation().conjugate());
+  if (!r_p.allFinite() || !r_r.allFinite() || !std::isfinite(t_s)) return out;
+  ++observations_;
+  const double dt = std::max(0.0, t_s - last_t_s_);
+  const bool first = !started_;
+  last_t_s_ = t_s;
+  p_last_mm_ = T_em.translation();
+  if (first) {
+    restart(t_s, r_p, r_r);
+    return out;
+  }
+
+  // The innovation against the residual the model predicts here, and the noise it should
+  // have (at least the sensors' own).
+  const Eigen::Vector3d d = r_p - predicted_residual(T_em.translation());
+  const double noise2 = sigma_optical_mm * sigma_optical_mm + sigma_em_mm * sigma_em_mm;
+  const double sigma2 = std::max(var_mm2_, noise2) * (1.0 + weight_sum_sq_);
+  out.innovation_mm = d.norm();
+  out.innovation_sigmas = out.innovation_mm / std::sqrt(sigma2);
+  last_innovation_sigmas_ = out.innovation_sigmas;
+  if (out.innovation_sigmas > options_.jump_sigmas) {
+    // Unusual: kept out of the mean; a run of them is a jump.
+    if (++unusual_in_row_ >= options_.jump_count) {
+      ++jumps_;
+      last_jump_s_ = t_s;
+      out.jump = true;
+      restart(t_s, r_p, r_r);
+    }
+    return out;
+  }
+  unusual_in_row_ = 0;
+  const double alpha = -std::expm1(-dt / options_.time_constant_s);
+  const Eigen::Vector3d b_before = b_p_;
+  b_p_ += alpha * (r_p - b_p_);
+  b_r_ += alpha * (r_r - b_r_);
+  anchor_mm_ += alpha * (T_em.translation() - anchor_mm_);
+  var_mm2_ = (1.0 - alpha) * (var_mm2_ + alpha * d.squaredNorm() / 3.0);
+  weight_sum_sq_ = (1.0 - alpha) * (1.0 - alpha) * weight_sum_sq_ + alpha * alpha;
+  if (dt > 0.0) rate_mm_s_ += alpha * ((b_p_ - b_before) / dt - rate_mm_s_);
+  if (!trusted_ && t_s - settled_since_s_ >= options_.settle_s) trusted_ = true;
+  return out;
+}
+
+Eigen::Vector3d EmBiasTracker::predicted_residual(const Eigen::Vector3d& p_em_mm) const {
+  return b_p_ + (exp_rotation(b_r_) * (p_em_mm - anchor_mm_) - (p_em_mm - anchor_mm_));
+}
+
+Pose EmBiasTracker::apply(const Pose& T_em) const {
+  if (!started_) return T_em;
+  const Eigen::Vector3d p = T_em.translation();
+  auto pose = Pose::from_quaternion((exp_rotation(b_r_) * T_em.rotation()).normalized(), p + predicted_residual(p));
+  return pose ? *pose : T_em;
+}
+
+double EmBiasTracker::bound_mm(double t_s, const Eigen::Vector3d& p_em_mm) const {
+  if (!trusted_) return std::numeric_limits<double>::infinity();
+  const double sigma_b = std::sqrt(var_mm2_ * weight_sum_sq_);
+  const double held_s = std::max(0.0, t_s - last_t_s_);
+  const double moved_mm = (p_em_mm - p_last_mm_).norm();
+  return options_.bound_sigmas * sigma_b + rate_mm_s_.norm() * options_.time_constant_s +
+         options_.drift_mm_s * held_s + (options_.gradient + b_p_.norm() / options_.length_scale_mm) * moved_mm;
+}
+
+}  // namespace hybridtrack::fusion
