@@ -1,4 +1,5 @@
 add_executable(hybridtrack
+  cmd_bench.cpp
   cmd_calibrate.cpp
   cmd_correct.cpp
   cmd_detect.cpp
@@ -12,6 +13,7 @@ add_executable(hybridtrack
   cmd_simulate.cpp
   json_output.cpp
   main.cpp
+  startup_calibration.cpp
   validators.cpp)
 add_executable(hybridtrack::app ALIAS hybridtrack)
 target_link_libraries(hybridtrack PRIVATE
@@ -22,6 +24,7 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::sim
   hybridtrack::detection
   hybridtrack::experiments
+  hybridtrack::fusion
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   fmt::fmt)

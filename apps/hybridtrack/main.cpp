@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   hybridtrack::app::add_evaluate_command(app, exit_code);
   hybridtrack::app::add_handeye_command(app, exit_code);
   hybridtrack::app::add_detect_command(app, exit_code);
+  hybridtrack::app::add_bench_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

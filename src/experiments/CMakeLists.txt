@@ -2,11 +2,15 @@ hybridtrack_module(experiments
   SOURCES
     detection_experiment.cpp
     detection_metrics.cpp
+    guarantee.cpp
+    sim_session.cpp
     scenario_calibration.cpp
   DEPS
     hybridtrack::core
+    hybridtrack::registration
     hybridtrack::detection
     hybridtrack::field
+    hybridtrack::fusion
     hybridtrack::io
     hybridtrack::sim
     nlohmann_json::nlohmann_json)

@@ -1,0 +1,183 @@
+#include "hybridtrack/experiments/guarantee.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "hybridtrack/core/statistics.hpp"
+#include "hybridtrack/experiments/sim_session.hpp"
+#include "hybridtrack/fusion/engine.hpp"
+#include "hybridtrack/sim/world.hpp"
+
+namespace hybridtrack::experiments {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// Served poses of one kind, as they come.
+struct Accumulator {
+  std::uint64_t served = 0, ok = 0, above_claim = 0, above_bound = 0;
+  double bound_sum = 0.0;
+  std::vector<double> errors;  ///< of the Ok poses (mm)
+
+  void add(const fusion::ToolPose& p, double error_mm, double claim_mm, double margin_mm) {
+    ++served;
+    if (p.status != TrackingStatus::Ok) return;
+    ++ok;
+    errors.push_back(error_mm);
+    bound_sum += p.error_bound_mm;
+    if (error_mm > claim_mm) ++above_claim;
+    if (error_mm > p.error_bound_mm + margin_mm) ++above_bound;
+  }
+
+  [[nodiscard]] PoseFigures figures() const {
+    PoseFigures f;
+    f.served = served;
+    f.ok = ok;
+    f.ok_share = served > 0 ? static_cast<double>(ok) / static_cast<double>(served) : kNaN;
+    f.ok_above_claim = above_claim;
+    f.ok_above_bound = above_bound;
+    if (errors.empty()) {
+      f.ok_error_mean_mm = f.ok_error_p95_mm = f.ok_error_p99_mm = f.ok_error_max_mm = f.ok_bound_mean_mm = kNaN;
+      return f;
+    }
+    const Summary s = summarize(errors);
+    f.ok_error_mean_mm = s.mean;
+    f.ok_error_max_mm = s.max;
+    f.ok_error_p95_mm = percentile(errors, 95.0);
+    f.ok_error_p99_mm = percentile(errors, 99.0);
+    f.ok_bound_mean_mm = bound_sum / static_cast<double>(ok);
+    return f;
+  }
+};
+
+struct ModeRun {
+  Accumulator all, occluded;
+  std::vector<Accumulator> tools, tools_occluded;
+  std::array<std::uint64_t, 4> by_source{};
+  std::array<std::uint64_t, 8> by_status{};
+  std::uint64_t samples = 0, drift = 0;
+  double engine_ns = 0.0;
+  std::vector<double> latency_us;
+};
+
+}  // namespace
+
+Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Calibration& calibration,
+                                      const GuaranteeOptions& options) {
+  if (options.seeds.empty()) return fail(ErrorCode::InvalidArgument, "no seeds to run");
+  if (options.modes.empty()) return fail(ErrorCode::InvalidArgument, "no fusion modes to run");
+  if (!(std::isfinite(options.duration_s) && options.duration_s >= 0.0)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("duration {} s is not finite and >= 0", options.duration_s));
+  }
+  GuaranteeReport report;
+  report.scenario = scene.name;
+  report.seeds = options.seeds;
+  report.duration_s = options.duration_s > 0.0 ? std::min(options.duration_s, scene.duration_s) : scene.duration_s;
+  report.claim_mm = options.claim_mm;
+  report.bound_margin_mm = options.bound_margin_mm;
+
+  std::vector<ModeRun> runs(options.modes.size());
+  std::vector<std::string> tool_names;
+  const std::size_t total_runs = options.seeds.size() * options.modes.size();
+  std::size_t run_number = 0;
+  std::vector<Sample> samples;
+  for (const std::uint64_t seed : options.seeds) {
+    sim::Scene seeded = scene;
+    seeded.seed = seed;
+    auto world = sim::SimulatedWorld::create(std::move(seeded));
+    if (!world) return std::unexpected(world.error().with_context(fmt::format("seed {}", seed)));
+    auto session = make_sim_session(*world);
+    if (!session) return std::unexpected(session.error());
+    if (tool_names.empty()) {
+      for (const fusion::EngineTool& t : session->tools) tool_names.push_back(t.name);
+      for (ModeRun& r : runs) {
+        r.tools.resize(tool_names.size());
+        r.tools_occluded.resize(tool_names.size());
+      }
+    }
+    // The devices' output once; every mode sees the same samples.
+    samples.clear();
+    {
+      SimulatedStream stream(*world, report.duration_s);
+      Sample s;
+      while (stream.next(s)) samples.push_back(s);
+    }
+    const Pose T_opt_world = world->scene().T_world_opt.inverse();
+
+    for (std::size_t m = 0; m < options.modes.size(); ++m) {
+      const fusion::FusionMode mode = options.modes[m];
+      fusion::EngineOptions engine_options = default_engine_options(*world, calibration, mode);
+      if (options.tweak) options.tweak(mode, engine_options);
+      auto engine = fusion::FusionEngine::create(session->tools, calibration, engine_options);
+      if (!engine) return std::unexpected(engine.error());
+      ModeRun& run = runs[m];
+      const std::optional<std::size_t> ref = engine_options.reference_tool;
+      std::size_t next_progress = 0;
+      for (std::size_t i = 0; i < samples.size(); ++i) {
+        if (options.progress && i >= next_progress) {
+          options.progress(run_number, total_runs, static_cast<double>(i) / static_cast<double>(samples.size()));
+          next_progress = i + samples.size() / 50 + 1;
+        }
+        const auto t0 = std::chrono::steady_clock::now();
+        const std::span<const fusion::ToolPose> poses = engine->push(samples[i]);
+        const auto t1 = std::chrono::steady_clock::now();
+        const double ns = std::chrono::duration<double, std::nano>(t1 - t0).count();
+        run.engine_ns += ns;
+        ++run.samples;
+        if (poses.empty()) continue;
+        run.latency_us.push_back(ns / 1000.0);
+        // Truth at the poses' time.
+        const double t = poses[0].t_s;
+        Pose T_ref_opt_true;
+        if (ref) T_ref_opt_true = (T_opt_world * world->T_world_tool(session->scene_tool[*ref], t)).inverse();
+        for (std::size_t k = 0; k < poses.size(); ++k) {
+          const fusion::ToolPose& p = poses[k];
+          Pose T_true = T_opt_world * world->T_world_tool(session->scene_tool[k], t);
+          if (ref && k != *ref) T_true = T_ref_opt_true * T_true;
+          const double error = (p.T_ref_tool.translation() - T_true.translation()).norm();
+          const bool occluded = (p.flags & fusion::kFlagOccluded) != 0;
+          if (options.on_pose) options.on_pose(mode, seed, p, error);
+          run.all.add(p, error, options.claim_mm, options.bound_margin_mm);
+          run.tools[k].add(p, error, options.claim_mm, options.bound_margin_mm);
+          if (occluded) {
+            run.occluded.add(p, error, options.claim_mm, options.bound_margin_mm);
+            run.tools_occluded[k].add(p, error, options.claim_mm, options.bound_margin_mm);
+          }
+          ++run.by_source[static_cast<std::size_t>(p.source)];
+          ++run.by_status[std::min<std::size_t>(static_cast<std::size_t>(p.status), 7)];
+          if (p.flags & fusion::kFlagRegistrationDrift) ++run.drift;
+        }
+      }
+      ++run_number;
+    }
+  }
+
+  for (std::size_t m = 0; m < options.modes.size(); ++m) {
+    const ModeRun& run = runs[m];
+    ModeFigures f;
+    f.mode = options.modes[m];
+    f.all = run.all.figures();
+    f.occluded = run.occluded.figures();
+    for (std::size_t k = 0; k < tool_names.size(); ++k) {
+      f.tools.push_back(ToolFigures{tool_names[k], run.tools[k].figures(), run.tools_occluded[k].figures()});
+    }
+    f.by_source = run.by_source;
+    f.by_status = run.by_status;
+    f.samples = run.samples;
+    f.cost_per_sample_ns = run.samples > 0 ? run.engine_ns / static_cast<double>(run.samples) : kNaN;
+    if (!run.latency_us.empty()) {
+      f.latency_p50_us = percentile(run.latency_us, 50.0);
+      f.latency_p99_us = percentile(run.latency_us, 99.0);
+      f.latency_max_us = *std::max_element(run.latency_us.begin(), run.latency_us.end());
+    }
+    f.registration_drift = run.drift;
+    report.modes.push_back(std::move(f));
+  }
+  return report;
+}
+
+}  // namespace hybridtrack::experiments
