@@ -177,7 +177,8 @@ int run_live(const RunArgs& a) {
       return kExitInputError;
     }
     const double optical_latency = config.optical.latency_s ? *config.optical.latency_s : options.optical_latency_s;
-    auto latency = experiments::estimate_em_latency(*latency_world, optical_latency);
+    // The first 60 s of the calibration world (or-case: its free-hand sweep).
+    auto latency = experiments::estimate_em_latency(*latency_world, optical_latency, 2.0, 62.0);
     if (!latency) {
       fmt::print(stderr, "error: fusion.calibrate_latency: {}\n", latency.error().message);
       return kExitNotUsable;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <cstdlib>
 
 #include "hybridtrack/experiments/detection_experiment.hpp"
@@ -72,42 +73,66 @@ fusion::EngineOptions default_engine_options(const sim::SimulatedWorld& world, c
   return o;
 }
 
-Result<double> estimate_em_latency(sim::SimulatedWorld& world, double optical_latency_s, double duration_s) {
-  // The first sensor of the first tool that has LEDs and EM sensors.
+Result<double> estimate_em_latency(sim::SimulatedWorld& world, double optical_latency_s, double from_s,
+                                   double to_s) {
+  // Per tool with LEDs and EM sensors: its first sensor against its optical pose. The tool
+  // that moves most gives the estimate (a still tool has nothing to correlate).
   const sim::Scene& scene = world.scene();
-  std::size_t sensor = world.em_sensors().size();
-  for (std::size_t i = 0; i < world.em_sensors().size() && sensor == world.em_sensors().size(); ++i) {
-    if (scene.tools[world.em_sensors()[i].tool_index].optical) sensor = i;
+  struct Series {
+    std::uint32_t optical_id = 0;
+    std::uint32_t sensor = 0;
+    Eigen::Vector3d p_tool_sensor;
+    std::vector<double> t_opt, t_em;
+    std::vector<Eigen::Vector3d> p_opt, p_em;
+  };
+  std::vector<Series> series;
+  for (std::size_t i = 0; i < world.em_sensors().size(); ++i) {
+    const sim::EmSensorRef& ref = world.em_sensors()[i];
+    const sim::ToolSpec& tool = scene.tools[ref.tool_index];
+    if (!tool.optical || ref.sensor_in_tool != 0) continue;
+    Series s;
+    s.optical_id = tool.optical->id();
+    s.sensor = static_cast<std::uint32_t>(i);
+    s.p_tool_sensor = tool.em_sensors[0].T_tool_sensor.translation();
+    series.push_back(std::move(s));
   }
-  if (sensor == world.em_sensors().size()) {
+  if (series.empty()) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("scenario '{}': no tool has both LEDs and an EM sensor to calibrate the EM latency with",
                             scene.name));
   }
-  const sim::EmSensorRef& ref = world.em_sensors()[sensor];
-  const std::uint32_t optical_id = scene.tools[ref.tool_index].optical->id();
-  const Eigen::Vector3d p_tool_sensor = scene.tools[ref.tool_index].em_sensors[ref.sensor_in_tool].T_tool_sensor.translation();
-  std::vector<double> t_opt, t_em;
-  std::vector<Eigen::Vector3d> p_opt, p_em;
-  SimulatedStream stream(world, duration_s);
-  Sample s;
-  while (stream.next(s)) {
-    if (s.status != TrackingStatus::Ok) continue;
-    if (s.device_id == scene.optical.device_id && s.sensor_id == optical_id) {
-      t_opt.push_back(s.time.host_s - optical_latency_s);
-      p_opt.push_back(s.pose * p_tool_sensor);
-    } else if (s.device_id == scene.em.device_id && s.sensor_id == sensor) {
-      t_em.push_back(s.time.host_s);
-      p_em.push_back(s.pose.translation());
+  SimulatedStream stream(world, to_s);
+  Sample sample;
+  while (stream.next(sample)) {
+    if (sample.status != TrackingStatus::Ok || stream.frame_true_s() < from_s) continue;
+    for (Series& s : series) {
+      if (sample.device_id == scene.optical.device_id && sample.sensor_id == s.optical_id) {
+        s.t_opt.push_back(sample.time.host_s - optical_latency_s);
+        s.p_opt.push_back(sample.pose * s.p_tool_sensor);
+      } else if (sample.device_id == scene.em.device_id && sample.sensor_id == s.sensor) {
+        s.t_em.push_back(sample.time.host_s);
+        s.p_em.push_back(sample.pose.translation());
+      }
     }
   }
-  auto report = registration::estimate_time_offset(t_opt, p_opt, t_em, p_em);
-  if (!report) return std::unexpected(report.error().with_context("EM latency"));
-  if (!report->usable()) {
-    return fail(ErrorCode::Degenerate, fmt::format("EM latency: the temporal calibration is not usable: {}",
-                                                   report->degeneracy()));
+  std::optional<registration::TemporalCalibrationReport> best;
+  std::string why;
+  for (const Series& s : series) {
+    auto report = registration::estimate_time_offset(s.t_opt, s.p_opt, s.t_em, s.p_em);
+    if (!report) {
+      why = report.error().message;
+      continue;
+    }
+    if (!report->usable()) {
+      why = report->degeneracy();
+      continue;
+    }
+    if (!best || report->reference_speed_sd_mm_s > best->reference_speed_sd_mm_s) best = *report;
   }
-  return report->lag_s;
+  if (!best) {
+    return fail(ErrorCode::Degenerate, fmt::format("EM latency: the temporal calibration is not usable: {}", why));
+  }
+  return best->lag_s;
 }
 
 SimulatedStream::SimulatedStream(sim::SimulatedWorld& world, double t_end_s)

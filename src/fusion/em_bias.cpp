@@ -29,7 +29,8 @@ Result<void> validate(const EmBiasOptions& o) {
        {std::pair{o.time_constant_s, "time_constant_s"}, std::pair{o.bound_sigmas, "bound_sigmas"},
         std::pair{o.jump_sigmas, "jump_sigmas"}, std::pair{o.calm_sigmas, "calm_sigmas"}, std::pair{o.settle_s, "settle_s"},
         std::pair{o.drift_mm_s, "drift_mm_s"}, std::pair{o.gradient, "gradient"},
-        std::pair{o.length_scale_mm, "length_scale_mm"}}) {
+        std::pair{o.length_scale_mm, "length_scale_mm"}, std::pair{o.gradient_baseline_mm, "gradient_baseline_mm"},
+        std::pair{o.gradient_sigmas, "gradient_sigmas"}, std::pair{o.gradient_window_s, "gradient_window_s"}}) {
     if (!(std::isfinite(v) && v > 0.0)) {
       return fail(ErrorCode::InvalidArgument, fmt::format("bias {} {} is not finite and > 0", name, v));
     }
@@ -51,6 +52,8 @@ void EmBiasTracker::restart(double t_s, const Eigen::Vector3d& r_p, const Eigen:
   b_p_ = r_p;
   b_r_ = r_r;
   anchor_mm_ = p_last_mm_;
+  ref_valid_ = false;
+  slope_ = std::numeric_limits<double>::quiet_NaN();
   rate_mm_s_.setZero();
   last_innovation_sigmas_ = 0.0;
   var_mm2_ = 0.0;
@@ -102,7 +105,26 @@ BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const 
   weight_sum_sq_ = (1.0 - alpha) * (1.0 - alpha) * weight_sum_sq_ + alpha * alpha;
   if (dt > 0.0) rate_mm_s_ += alpha * ((b_p_ - b_before) / dt - rate_mm_s_);
   if (!trusted_ && t_s - settled_since_s_ >= options_.settle_s) trusted_ = true;
+  measure_slope(t_s, T_em.translation());
   return out;
+}
+
+void EmBiasTracker::measure_slope(double t_s, const Eigen::Vector3d& p) {
+  const auto predict = [&](const Eigen::Vector3d& b_p, const Eigen::Vector3d& b_r, const Eigen::Vector3d& anchor) {
+    return Eigen::Vector3d(b_p + (exp_rotation(b_r) * (p - anchor) - (p - anchor)));
+  };
+  if (ref_valid_ && t_s - ref_t_s_ <= options_.gradient_window_s) {
+    const double moved = (p - ref_p_mm_).norm();
+    if (moved < options_.gradient_baseline_mm) return;
+    const double s = (predict(b_p_, b_r_, anchor_mm_) - predict(ref_b_p_, ref_b_r_, ref_anchor_mm_)).norm() / moved;
+    slope_ = std::isnan(slope_) || s > slope_ ? s : slope_ + 0.5 * (s - slope_);
+  }
+  ref_valid_ = true;
+  ref_t_s_ = t_s;
+  ref_p_mm_ = p;
+  ref_b_p_ = b_p_;
+  ref_b_r_ = b_r_;
+  ref_anchor_mm_ = anchor_mm_;
 }
 
 Eigen::Vector3d EmBiasTracker::predicted_residual(const Eigen::Vector3d& p_em_mm) const {
@@ -121,8 +143,10 @@ double EmBiasTracker::bound_mm(double t_s, const Eigen::Vector3d& p_em_mm) const
   const double sigma_b = std::sqrt(var_mm2_ * weight_sum_sq_);
   const double held_s = std::max(0.0, t_s - last_t_s_);
   const double moved_mm = (p_em_mm - p_last_mm_).norm();
+  const double slope =
+      std::isnan(slope_) ? b_p_.norm() / options_.length_scale_mm : options_.gradient_sigmas * slope_;
   return options_.bound_sigmas * sigma_b + rate_mm_s_.norm() * options_.time_constant_s +
-         options_.drift_mm_s * held_s + (options_.gradient + b_p_.norm() / options_.length_scale_mm) * moved_mm;
+         options_.drift_mm_s * held_s + (options_.gradient + slope) * moved_mm;
 }
 
 }  // namespace hybridtrack::fusion

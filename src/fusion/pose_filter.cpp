@@ -133,6 +133,20 @@ FilterUpdate PoseFilter::update(double t_s, const Pose& T, double sigma_mm, doub
   return out;
 }
 
+void PoseFilter::reanchor(double t_s, const Pose& T, double sigma_mm, double sigma_rad) {
+  if (!state_.initialised) {
+    (void)update(t_s, T, sigma_mm, sigma_rad);
+    return;
+  }
+  if (!T.translation().allFinite() || !(sigma_mm > 0.0) || !(sigma_rad > 0.0) || !std::isfinite(t_s)) return;
+  predict(t_s);
+  state_.p_mm = T.translation();
+  state_.q = T.rotation();
+  const double pvv = state_.P_position(1, 1), pww = state_.P_rotation(1, 1);
+  state_.P_position << sigma_mm * sigma_mm, 0.0, 0.0, pvv;
+  state_.P_rotation << sigma_rad * sigma_rad, 0.0, 0.0, pww;
+}
+
 Pose PoseFilter::pose_at(double t_s) const {
   PoseFilter moved = *this;
   moved.predict(t_s);

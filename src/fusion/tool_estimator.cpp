@@ -151,8 +151,7 @@ void ToolEstimator::observe_bias(double t_s, const Pose& T_optical, double sigma
 
 void ToolEstimator::restart_filter(double t_s, const Pose& T, double sigma_mm, double sigma_rad) {
   if (filter_.initialised()) ++stats_.filter_restarts;
-  filter_.reset();
-  (void)filter_.update(t_s, T, sigma_mm, sigma_rad);
+  filter_.reanchor(t_s, T, sigma_mm, sigma_rad);
   restarted_ = true;
   em_gated_since_s_ = std::numeric_limits<double>::quiet_NaN();
 }

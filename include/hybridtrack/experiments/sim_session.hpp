@@ -43,11 +43,11 @@ struct SimSession {
 
 /// The EM device's latency (s) estimated by temporal calibration (motion cross-correlation
 /// of one EM sensor against the optical pose of its tool, `registration::estimate_time_offset`)
-/// over the first `duration_s` of `world` (which this advances), given the optical latency.
+/// over [from_s, to_s) of `world` (which this advances from t = 0), given the optical latency.
 /// Fails when no tool has both LEDs and an EM sensor, or when the estimate is not usable
 /// (with its reasons).
 [[nodiscard]] Result<double> estimate_em_latency(sim::SimulatedWorld& world, double optical_latency_s,
-                                                 double duration_s = 60.0);
+                                                 double from_s, double to_s);
 
 /// The world's device output in host receive order: every EM cycle (all sensors) and every
 /// optical frame (all tools with LEDs), each sample stamped as the device would. Frames with

@@ -14,11 +14,17 @@
 /// smooth field distortion.
 ///
 /// Error bound of the held bias at time t and EM position p (mm), when it is trusted:
-///   k sigma_b + |db/dt| tau + drift (t - t_last) + (g + |b| / L) |p - p_last|
+///   k sigma_b + |db/dt| tau + drift (t - t_last) + (g + s) |p - p_last|
 /// sigma_b: per-axis sigma of the mean, from the weighted variance of the residuals about it;
 /// |db/dt| tau: the mean's lag behind a changing bias; drift: a slow change in time; the last
-/// term: the bias varies in space, more where it is large (it comes from a nearby distorter,
-/// whose field changes over about L). t_last and p_last: the last optical observation.
+/// term: how much the model's prediction changes per mm the tool moves away from where it was
+/// last seen. s is measured while the optics see the tool: each time the tool has moved
+/// `gradient_baseline_mm` (within `gradient_window_s`) since a reference point, the model then and now are
+/// compared at the new position, |pred_now(p) - pred_then(p)| / |p - p_then| (the error a
+/// held model would have made there), and s is `gradient_sigmas` times the largest recent
+/// such slope (it rises at once and halves its excess per measurement). Before a
+/// measurement s = |b| / L: a large bias comes from a nearby distorter, whose field
+/// changes over about L. t_last and p_last: the last optical observation.
 ///
 /// Sudden change. A residual whose innovation |r - b| is beyond k_jump (per-axis sigma of
 /// the innovation) for `jump_count` observations in a row is a jump: the registration may be
@@ -46,7 +52,10 @@ struct EmBiasOptions {
   double settle_s = 1.0;               ///< after a jump (or at start), consistent for this long before trusted
   double drift_mm_s = 0.02;            ///< assumed drift of a held bias (mm per s)
   double gradient = 0.005;             ///< g: bias change per mm moved, floor (mm/mm)
-  double length_scale_mm = 100.0;      ///< L: scale over which a bias of |b| changes by about |b|
+  double length_scale_mm = 100.0;      ///< L: before a measured slope, a bias of |b| changes by about |b| over L
+  double gradient_baseline_mm = 30.0;  ///< motion between two slope measurements (mm)
+  double gradient_window_s = 2.0;      ///< ... within this time (s); else the reference point restarts
+  double gradient_sigmas = 2.0;        ///< safety factor on the measured slope
 };
 
 /// Checks the options (finite, > 0; jump_count >= 1); the message names the field.
@@ -95,12 +104,16 @@ class EmBiasTracker {
   [[nodiscard]] Pose apply(const Pose& T_ref_tool_em) const;
   /// The residual the model predicts at EM position `p_em_mm`: b + (B - I)(p - a) (mm).
   [[nodiscard]] Eigen::Vector3d predicted_residual(const Eigen::Vector3d& p_em_mm) const;
+  /// The measured spatial slope of the model's prediction (mm/mm); NaN before the first.
+  [[nodiscard]] double measured_slope() const { return slope_; }
   /// Bound on the error of the held bias at `t_s` for an EM pose at `p_em_mm` (mm); +inf
   /// when not trusted.
   [[nodiscard]] double bound_mm(double t_s, const Eigen::Vector3d& p_em_mm) const;
 
  private:
   void restart(double t_s, const Eigen::Vector3d& r_p, const Eigen::Vector3d& r_r);
+  /// Updates the measured slope with the EM position `p_em_mm` of an observation.
+  void measure_slope(double t_s, const Eigen::Vector3d& p_em_mm);
 
   EmBiasOptions options_;
   bool started_ = false;
@@ -119,6 +132,12 @@ class EmBiasTracker {
   double weight_sum_sq_ = 0.0;   ///< sum of squared normalised weights (effective 1/n of the mean)
   Eigen::Vector3d p_last_mm_ = Eigen::Vector3d::Zero();  ///< EM position at the last observation
   Eigen::Vector3d anchor_mm_ = Eigen::Vector3d::Zero();  ///< a: weighted mean EM position of the observations
+  // The slope measurement: the model at a reference point, and the slope so far.
+  bool ref_valid_ = false;
+  double ref_t_s_ = 0.0;
+  Eigen::Vector3d ref_p_mm_ = Eigen::Vector3d::Zero(), ref_b_p_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d ref_b_r_ = Eigen::Vector3d::Zero(), ref_anchor_mm_ = Eigen::Vector3d::Zero();
+  double slope_ = std::numeric_limits<double>::quiet_NaN();
 };
 
 }  // namespace hybridtrack::fusion

@@ -29,7 +29,7 @@ namespace hybridtrack::fusion {
 
 /// Settings of `PoseFilter`.
 struct PoseFilterOptions {
-  double accel_psd_mm2_s3 = 2.0e4;  ///< q_p: white acceleration, per axis (mm^2/s^3)
+  double accel_psd_mm2_s3 = 1.0e4;  ///< q_p: white acceleration, per axis (mm^2/s^3)
   double angular_accel_psd_rad2_s3 = 2.0;  ///< q_r: white angular acceleration, per axis (rad^2/s^3)
   double initial_velocity_sigma_mm_s = 300.0;  ///< per axis, at the first measurement (mm/s)
   double initial_angular_velocity_sigma_rad_s = 3.0;  ///< per axis (rad/s)
@@ -80,6 +80,11 @@ class PoseFilter {
   /// initialises on the first one; predicts to a later `t_s`; retrodicts for an earlier
   /// one within max_lag_s.
   FilterUpdate update(double t_s, const Pose& T_ref_tool, double sigma_mm, double sigma_rad);
+
+  /// Puts the pose at a measurement the filter disagreed with, keeping its velocities and
+  /// their variances (the motion was not in question): p, R := the measurement, position
+  /// and rotation variances := its sigmas^2, cross terms 0. Initialises when not initialised.
+  void reanchor(double t_s, const Pose& T_ref_tool, double sigma_mm, double sigma_rad);
 
   /// The estimate moved to `t_s` (not changing the filter).
   [[nodiscard]] Pose pose_at(double t_s) const;

@@ -75,7 +75,9 @@ struct FusionOptions {
   double max_handover_mm = 1.0;
   /// A filter whose EM measurements have all failed the gate this long restarts from EM (s).
   double em_reset_after_s = 0.25;
-  double optical_sigma_rad = 0.003;  ///< per-axis optical orientation noise (rad)
+  /// Per-axis optical orientation noise (rad): the simulated or-case trackers' (0.008 and
+  /// 0.010 rad RMS for its 4-LED reference and 16-LED stylus).
+  double optical_sigma_rad = 0.005;
   /// With the optics current, an EM pose is fused with its noise plus this per-axis sigma
   /// (mm): its systematic error may change between two optical frames (a distorter moves),
   /// so it only smooths the optical track instead of pulling it.
