@@ -14,3 +14,8 @@ hybridtrack_set_warnings(field_bench)
 add_executable(detection_bench detection_bench.cpp)
 target_link_libraries(detection_bench PRIVATE hybridtrack::detection benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(detection_bench)
+
+add_executable(fusion_bench fusion_bench.cpp)
+target_link_libraries(fusion_bench PRIVATE hybridtrack::fusion hybridtrack::experiments hybridtrack::sim
+                                           hybridtrack::field benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(fusion_bench)

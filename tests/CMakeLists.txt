@@ -48,8 +48,9 @@ hybridtrack_test(detection_test
   DEPS hybridtrack::detection hybridtrack::registration)
 
 hybridtrack_test(fusion_test
-  SOURCES fusion/arbitration_test.cpp
-  DEPS hybridtrack::fusion)
+  SOURCES fusion/arbitration_test.cpp fusion/pose_filter_test.cpp fusion/em_bias_test.cpp
+          fusion/em_tool_test.cpp fusion/tool_estimator_test.cpp fusion/engine_test.cpp
+  DEPS hybridtrack::fusion hybridtrack::field hybridtrack::detection)
 
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
@@ -60,6 +61,7 @@ target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOU
 
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
+          integration/run_cli_test.cpp
   DEPS hybridtrack::io nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
 add_dependencies(cli_test hybridtrack)
@@ -100,5 +102,5 @@ add_dependencies(detection_scenario_test hybridtrack)
 
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
-          experiments/scenario_calibration_test.cpp
+          experiments/scenario_calibration_test.cpp experiments/guarantee_test.cpp
   DEPS hybridtrack::experiments)

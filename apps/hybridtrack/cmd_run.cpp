@@ -299,13 +299,13 @@ int run_live(const RunArgs& a) {
       t = tally;
     }
     std::string out;
-    if (view == "live") out += "\x1b[H\x1b[J";
-    out += fmt::format("t = {:7.2f} s of {:.0f} s   wall {:6.1f} s   samples {}  dropped {}  latency p50 {:.0f} us p99 {:.0f} us\n",
+    if (view == "live" && !final_frame) out += "\x1b[H\x1b[J";
+    out += fmt::format("t = {:7.2f} s of {:.1f} s   wall {:6.1f} s   samples {}  dropped {}  latency p50 {:.0f} us p99 {:.0f} us\n",
                        sim_time.load(), duration, wall, ps.samples, ps.dropped, ps.latency_percentile_us(50.0),
                        ps.latency_percentile_us(99.0));
     if (view == "live" || final_frame) {
-      out += fmt::format("  devices: optical {} frames ({:.0f} Hz), EM {} cycles ({:.0f} Hz), unknown samples {}\n",
-                         ps.engine.optical_frames,
+      out += fmt::format("  devices ({}): optical {} frames ({:.0f} Hz), EM {} cycles ({:.0f} Hz), unknown samples {}\n",
+                         devices_done.load() ? "stopped" : "running", ps.engine.optical_frames,
                          sim_time.load() > 0 ? static_cast<double>(ps.engine.optical_frames) / sim_time.load() : 0.0,
                          ps.engine.em_frames,
                          sim_time.load() > 0 ? static_cast<double>(ps.engine.em_frames) / sim_time.load() : 0.0,

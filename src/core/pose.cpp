@@ -66,12 +66,24 @@ Result<Pose> Pose::from_rotation_vector(const Eigen::Vector3d& rotvec_rad, const
   if (!all_finite(rotvec_rad) || !all_finite(t)) {
     return fail(ErrorCode::InvalidArgument, "rotation vector or translation has a NaN or Inf entry");
   }
-  const double angle = rotvec_rad.norm();
+  return Pose(quaternion_exp(rotvec_rad), t);
+}
+
+Eigen::Quaterniond quaternion_exp(const Eigen::Vector3d& r) {
+  const double angle = r.norm();
   if (angle < 1e-12) {
     // First-order exponential map near the identity, exact to O(angle^2).
-    return Pose(Eigen::Quaterniond(1.0, 0.5 * rotvec_rad.x(), 0.5 * rotvec_rad.y(), 0.5 * rotvec_rad.z()), t);
+    return Eigen::Quaterniond(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z()).normalized();
   }
-  return Pose(Eigen::Quaterniond(Eigen::AngleAxisd(angle, rotvec_rad / angle)), t);
+  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
+}
+
+Eigen::Vector3d quaternion_log(const Eigen::Quaterniond& q_in) {
+  Eigen::Quaterniond q = q_in;
+  if (q.w() < 0.0) q.coeffs() = -q.coeffs();  // the shorter way round
+  const double s = q.vec().norm();
+  if (s < 1e-12) return 2.0 * q.vec();
+  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
 }
 
 Eigen::Matrix4d Pose::matrix() const {

@@ -7,23 +7,6 @@
 #include <utility>
 
 namespace hybridtrack::fusion {
-namespace {
-
-Eigen::Quaterniond exp_rotation(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-12) return Eigen::Quaterniond(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z()).normalized();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-Eigen::Vector3d log_rotation(Eigen::Quaterniond q) {
-  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
-  const double s = q.vec().norm();
-  if (s < 1e-12) return 2.0 * q.vec();
-  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
-}
-
-}  // namespace
-
 Result<void> validate(const EmBiasOptions& o) {
   for (const auto& [v, name] :
        {std::pair{o.time_constant_s, "time_constant_s"}, std::pair{o.bound_sigmas, "bound_sigmas"},
@@ -65,7 +48,7 @@ BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const 
                                        double sigma_em_mm) {
   BiasObservation out;
   const Eigen::Vector3d r_p = T_optical.translation() - T_em.translation();
-  const Eigen::Vector3d r_r = log_rotation(T_optical.rotation() * T_em.rotation().conjugate());
+  const Eigen::Vector3d r_r = quaternion_log(T_optical.rotation() * T_em.rotation().conjugate());
   if (!r_p.allFinite() || !r_r.allFinite() || !std::isfinite(t_s)) return out;
   ++observations_;
   const double dt = std::max(0.0, t_s - last_t_s_);
@@ -111,7 +94,7 @@ BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const 
 
 void EmBiasTracker::measure_slope(double t_s, const Eigen::Vector3d& p) {
   const auto predict = [&](const Eigen::Vector3d& b_p, const Eigen::Vector3d& b_r, const Eigen::Vector3d& anchor) {
-    return Eigen::Vector3d(b_p + (exp_rotation(b_r) * (p - anchor) - (p - anchor)));
+    return Eigen::Vector3d(b_p + (quaternion_exp(b_r) * (p - anchor) - (p - anchor)));
   };
   if (ref_valid_ && t_s - ref_t_s_ <= options_.gradient_window_s) {
     const double moved = (p - ref_p_mm_).norm();
@@ -128,13 +111,13 @@ void EmBiasTracker::measure_slope(double t_s, const Eigen::Vector3d& p) {
 }
 
 Eigen::Vector3d EmBiasTracker::predicted_residual(const Eigen::Vector3d& p_em_mm) const {
-  return b_p_ + (exp_rotation(b_r_) * (p_em_mm - anchor_mm_) - (p_em_mm - anchor_mm_));
+  return b_p_ + (quaternion_exp(b_r_) * (p_em_mm - anchor_mm_) - (p_em_mm - anchor_mm_));
 }
 
 Pose EmBiasTracker::apply(const Pose& T_em) const {
   if (!started_) return T_em;
   const Eigen::Vector3d p = T_em.translation();
-  auto pose = Pose::from_quaternion((exp_rotation(b_r_) * T_em.rotation()).normalized(), p + predicted_residual(p));
+  auto pose = Pose::from_quaternion((quaternion_exp(b_r_) * T_em.rotation()).normalized(), p + predicted_residual(p));
   return pose ? *pose : T_em;
 }
 

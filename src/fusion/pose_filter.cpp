@@ -8,21 +8,6 @@
 namespace hybridtrack::fusion {
 namespace {
 
-/// exp of a rotation vector (rad) as a unit quaternion.
-Eigen::Quaterniond exp_rotation(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-12) return Eigen::Quaterniond(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z()).normalized();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-/// log of a unit quaternion: the rotation vector (rad) with angle in [0, pi].
-Eigen::Vector3d log_rotation(Eigen::Quaterniond q) {
-  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
-  const double s = q.vec().norm();
-  if (s < 1e-12) return 2.0 * q.vec();
-  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
-}
-
 /// Per-axis covariance of (x, dx/dt) after dt (s) of the constant-velocity model with white
 /// second-derivative noise of spectral density `psd`.
 Eigen::Matrix2d propagate(const Eigen::Matrix2d& P, double dt, double psd) {
@@ -62,7 +47,7 @@ void PoseFilter::predict(double t_s) {
   if (!state_.initialised || !(t_s > state_.t_s)) return;
   const double dt = t_s - state_.t_s;
   state_.p_mm += dt * state_.v_mm_s;
-  state_.q = (exp_rotation(dt * state_.w_rad_s) * state_.q).normalized();
+  state_.q = (quaternion_exp(dt * state_.w_rad_s) * state_.q).normalized();
   state_.P_position = propagate(state_.P_position, dt, options_.accel_psd_mm2_s3);
   state_.P_rotation = propagate(state_.P_rotation, dt, options_.angular_accel_psd_rad2_s3);
   state_.t_s = t_s;
@@ -74,9 +59,9 @@ PoseFilter::Innovation PoseFilter::innovation(double t_s, const Pose& T, double 
   Innovation in;
   in.h = Eigen::Vector2d(1.0, -lag);
   const Eigen::Vector3d p_then = state_.p_mm - lag * state_.v_mm_s;
-  const Eigen::Quaterniond q_then = exp_rotation(-lag * state_.w_rad_s) * state_.q;
+  const Eigen::Quaterniond q_then = quaternion_exp(-lag * state_.w_rad_s) * state_.q;
   in.y_p = T.translation() - p_then;
-  in.y_r = log_rotation(T.rotation() * q_then.conjugate());
+  in.y_r = quaternion_log(T.rotation() * q_then.conjugate());
   const double lag3 = lag * lag * lag / 3.0;
   in.s_p = in.h.dot(state_.P_position * in.h) + sigma_mm * sigma_mm + options_.accel_psd_mm2_s3 * lag3;
   in.s_r = in.h.dot(state_.P_rotation * in.h) + sigma_rad * sigma_rad + options_.angular_accel_psd_rad2_s3 * lag3;
@@ -120,7 +105,7 @@ FilterUpdate PoseFilter::update(double t_s, const Pose& T, double sigma_mm, doub
   const Eigen::Vector2d k_r = state_.P_rotation * in.h / in.s_r;
   state_.p_mm += k_p(0) * in.y_p;
   state_.v_mm_s += k_p(1) * in.y_p;
-  state_.q = (exp_rotation(k_r(0) * in.y_r) * state_.q).normalized();
+  state_.q = (quaternion_exp(k_r(0) * in.y_r) * state_.q).normalized();
   state_.w_rad_s += k_r(1) * in.y_r;
   const double r_p = in.s_p - in.h.dot(state_.P_position * in.h);
   const double r_r = in.s_r - in.h.dot(state_.P_rotation * in.h);

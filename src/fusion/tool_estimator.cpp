@@ -10,19 +10,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-Eigen::Quaterniond exp_rotation(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-12) return Eigen::Quaterniond(1.0, 0.5 * r.x(), 0.5 * r.y(), 0.5 * r.z()).normalized();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-Eigen::Vector3d log_rotation(Eigen::Quaterniond q) {
-  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
-  const double s = q.vec().norm();
-  if (s < 1e-12) return 2.0 * q.vec();
-  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
-}
-
 Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
   auto pose = Pose::from_quaternion(q.normalized(), p);
   return pose ? *pose : Pose{};
@@ -272,9 +259,9 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
     const PoseFilterState& s = filter_.state();
     const double back = std::max(0.0, t_pose - last_t_s_);
     const Eigen::Vector3d p_then = filtered.translation() - back * s.v_mm_s;
-    const Eigen::Quaterniond q_then = exp_rotation(-back * s.w_rad_s) * filtered.rotation();
+    const Eigen::Quaterniond q_then = quaternion_exp(-back * s.w_rad_s) * filtered.rotation();
     offset_p_mm_ = last_pose_.translation() - p_then;
-    offset_r_rad_ = log_rotation(last_pose_.rotation() * q_then.conjugate());
+    offset_r_rad_ = quaternion_log(last_pose_.rotation() * q_then.conjugate());
     offset_t_s_ = t_s;
     if (offset_p_mm_.norm() > options_.max_handover_mm) {  // the old output was wrong: jump
       offset_p_mm_.setZero();
@@ -285,7 +272,7 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
   const double remaining =
       options_.handover_s > 0.0 ? std::clamp(1.0 - (t_s - offset_t_s_) / options_.handover_s, 0.0, 1.0) : 0.0;
   const Eigen::Vector3d offset = remaining * offset_p_mm_;
-  out.T_ref_tool = make_pose(exp_rotation(remaining * offset_r_rad_) * filtered.rotation(),
+  out.T_ref_tool = make_pose(quaternion_exp(remaining * offset_r_rad_) * filtered.rotation(),
                              filtered.translation() + offset);
   if (remaining > 0.0 && offset.norm() > 1e-3) out.flags |= kFlagHandOver;
 
@@ -301,14 +288,15 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
   out.error_bound_mm = options_.bound_sigmas * sigma + systematic + offset.norm();
   out.source = source;
 
-  if (!optical_current && !em_current) {
+  const bool em_distorted_now = em_status_ == TrackingStatus::Distorted && t_s - em_.t_s <= lim.max_em_age_s;
+  if (!optical_current && !em_current && !em_distorted_now) {
     out.status = out.age_s <= lim.missing_after_s ? TrackingStatus::Stale : TrackingStatus::Missing;
     if (out.status == TrackingStatus::Missing) {
       out.source = Source::None;
       out.T_ref_tool = Pose{};
       out.error_bound_mm = kInf;
     }
-  } else if (!optical_current && em_status_ == TrackingStatus::Distorted) {
+  } else if (!optical_current && em_distorted_now) {
     out.status = TrackingStatus::Distorted;
   } else {
     out.status = out.error_bound_mm <= lim.error_limit_mm ? TrackingStatus::Ok : TrackingStatus::Uncertain;

@@ -90,6 +90,12 @@ class Pose {
 [[nodiscard]] double rotation_distance_deg(const Pose& a, const Pose& b);
 
 /// Degrees from radians and back, for the edges of the program.
+/// The unit quaternion of a rotation vector (axis times angle, rad): the exponential map of
+/// SO(3), first order near the identity. For a finite vector.
+[[nodiscard]] Eigen::Quaterniond quaternion_exp(const Eigen::Vector3d& rotvec_rad);
+/// The rotation vector (rad, angle in [0, pi]) of a unit quaternion: the logarithm of SO(3).
+[[nodiscard]] Eigen::Vector3d quaternion_log(const Eigen::Quaterniond& q);
+
 [[nodiscard]] constexpr double rad_to_deg(double rad) { return rad * 57.29577951308232; }
 [[nodiscard]] constexpr double deg_to_rad(double deg) { return deg / 57.29577951308232; }
 

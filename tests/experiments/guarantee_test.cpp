@@ -1,0 +1,89 @@
+// The guarantee benchmark's invariant on one short seed of or-case: no Ok pose above the
+// paper's 2 mm claim, none above its own bound by more than the margin, and the fused mode
+// serves at least as many Ok poses as the paper's arbitration. Plus the sample stream's order.
+#include "hybridtrack/experiments/guarantee.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "hybridtrack/experiments/scenario_calibration.hpp"
+#include "hybridtrack/experiments/sim_session.hpp"
+#include "hybridtrack/sim/scenarios.hpp"
+
+namespace hybridtrack::experiments {
+namespace {
+
+/// or-case's start-up calibration (its run up to the first change, 198 s), once for the file.
+const field::Calibration& or_case_calibration() {
+  static const field::Calibration calibration = [] {
+    auto scene = sim::load_scenario("or-case");
+    EXPECT_TRUE(scene.has_value());
+    ScenarioCalibrationOptions o;
+    o.run_dir = std::filesystem::temp_directory_path() / "hybridtrack-guarantee-test-run";
+    auto c = calibrate_scenario(*scene, o);
+    std::filesystem::remove_all(o.run_dir);
+    EXPECT_TRUE(c.has_value()) << c.error().message;
+    return c->calibration;
+  }();
+  return calibration;
+}
+
+TEST(Guarantee, NoOkPoseBreaksTheClaimOrItsBoundOnOneSeed) {
+  auto scene = sim::load_scenario("or-case");
+  ASSERT_TRUE(scene.has_value());
+  GuaranteeOptions o;
+  o.seeds = {2};
+  o.duration_s = 130.0;  // free-hand sweep, navigation with three occlusions
+  o.bound_margin_mm = 0.5;
+  auto report = run_guarantee(*scene, or_case_calibration(), o);
+  ASSERT_TRUE(report.has_value()) << report.error().message;
+  ASSERT_EQ(report->modes.size(), 2u);
+  const ModeFigures& arbitration = report->modes[0];
+  const ModeFigures& fused = report->modes[1];
+  ASSERT_EQ(fused.mode, fusion::FusionMode::Fused);
+  // 130 s at (144 + 50) frames per second, two tools.
+  EXPECT_NEAR(static_cast<double>(fused.all.served), 130.0 * 194.0 * 2.0, 100.0);
+  EXPECT_EQ(fused.all.served, arbitration.all.served);
+  EXPECT_EQ(fused.all.ok_above_claim, 0u) << "max " << fused.all.ok_error_max_mm;
+  EXPECT_EQ(fused.all.ok_above_bound, 0u);
+  EXPECT_GT(fused.all.ok_share, 0.9);
+  EXPECT_GT(fused.all.ok_share, arbitration.all.ok_share);
+  // Occlusions are bridged by EM, below a millimetre on average.
+  EXPECT_GT(fused.occluded.served, 1000u);
+  EXPECT_GT(fused.occluded.ok_share, 0.8);
+  EXPECT_LT(fused.occluded.ok_error_mean_mm, 1.0);
+  ASSERT_EQ(fused.tools.size(), 2u);
+  EXPECT_EQ(fused.tools[0].name, "Reference");
+}
+
+TEST(SimulatedStream, GivesEverySampleInHostTimeOrderFrameByFrame) {
+  auto scene = sim::load_scenario("or-case");
+  ASSERT_TRUE(scene.has_value());
+  auto world = sim::SimulatedWorld::create(*scene);
+  ASSERT_TRUE(world.has_value());
+  SimulatedStream stream(*world, 2.0);
+  Sample s;
+  double last_host = -1.0;
+  std::size_t em = 0, optical = 0;
+  while (stream.next(s)) {
+    EXPECT_GE(s.time.host_s, last_host);
+    last_host = s.time.host_s;
+    (s.device_id == scene->em.device_id ? em : optical)++;
+  }
+  EXPECT_EQ(em, 288u * world->em_sensors().size());  // 2 s at 144 Hz
+  EXPECT_EQ(optical, 100u * world->optical_tools().size());  // 2 s at 50 Hz
+}
+
+TEST(EmLatency, TemporalCalibrationFindsTheSimulatedLatency) {
+  auto scene = sim::load_scenario("or-case");
+  ASSERT_TRUE(scene.has_value());
+  auto world = sim::SimulatedWorld::create(*scene);
+  ASSERT_TRUE(world.has_value());
+  auto latency = estimate_em_latency(*world, scene->optical.latency_s, 2.0, 32.0);
+  ASSERT_TRUE(latency.has_value()) << latency.error().message;
+  EXPECT_NEAR(*latency, scene->em.latency_s, 0.003);
+}
+
+}  // namespace
+}  // namespace hybridtrack::experiments
