@@ -56,12 +56,6 @@ using namespace hybridtrack;
 
 constexpr std::size_t kTableSize = 4096;
 
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-15) return Eigen::Quaterniond::Identity();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
 Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
   return *Pose::from_quaternion(q.normalized(), p);
 }
@@ -74,7 +68,7 @@ Eigen::Vector3d gaussian3(std::mt19937_64& rng, double sigma) {
 /// A smooth trajectory with period kTableSize samples at `rate_hz` (phase u in [0, 1)).
 Pose periodic_truth(double u) {
   const double a = 2.0 * std::numbers::pi * u;
-  return make_pose(exp_so3(Eigen::Vector3d(0.3 * std::sin(a), 0.2 * std::cos(2.0 * a), 0.5 + 0.1 * std::sin(3.0 * a))),
+  return make_pose(quaternion_exp(Eigen::Vector3d(0.3 * std::sin(a), 0.2 * std::cos(2.0 * a), 0.5 + 0.1 * std::sin(3.0 * a))),
                    Eigen::Vector3d(40.0 * std::sin(a), 25.0 * std::sin(2.0 * a + 0.5), -280.0 + 20.0 * std::cos(a)));
 }
 
@@ -86,7 +80,7 @@ void BM_PoseFilterUpdate(benchmark::State& state) {
   for (std::size_t k = 0; k < kTableSize; ++k) {
     const Pose T = periodic_truth(static_cast<double>(k) / kTableSize);
     table.push_back(
-        make_pose(exp_so3(gaussian3(rng, kSigmaRad)) * T.rotation(), T.translation() + gaussian3(rng, kSigmaMm)));
+        make_pose(quaternion_exp(gaussian3(rng, kSigmaRad)) * T.rotation(), T.translation() + gaussian3(rng, kSigmaMm)));
   }
   fusion::PoseFilter filter;
   std::uint64_t k = 0;
@@ -111,7 +105,7 @@ void BM_ToolEstimatorFusedEm(benchmark::State& state) {
     m.t_s = static_cast<double>(i) / kEmHz;
     m.status = TrackingStatus::Ok;
     m.T_ref_tool =
-        make_pose(exp_so3(gaussian3(rng, kSigmaRad)) * T.rotation(), T.translation() + bias + gaussian3(rng, kEmSigma));
+        make_pose(quaternion_exp(gaussian3(rng, kSigmaRad)) * T.rotation(), T.translation() + bias + gaussian3(rng, kEmSigma));
     m.sigma_mm = kEmSigma;
     m.sigma_rad = kSigmaRad;
     m.sensors = 3;

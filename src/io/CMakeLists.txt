@@ -9,7 +9,9 @@ hybridtrack_module(io
     sensor_recording_csv.cpp
     body_file.cpp
     run_config.cpp
+    toml_text.cpp
   DEPS
     hybridtrack::core
     nlohmann_json::nlohmann_json)
-target_link_libraries(hybridtrack_io PRIVATE tomlplusplus::tomlplusplus)
+# PUBLIC: include/hybridtrack/io/toml_text.hpp includes <toml++/toml.h>.
+target_link_libraries(hybridtrack_io PUBLIC tomlplusplus::tomlplusplus)

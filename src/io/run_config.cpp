@@ -9,13 +9,13 @@
 #include <initializer_list>
 #include <optional>
 #include <set>
-#include <sstream>
 #include <string>
 #include <string_view>
 #include <system_error>
 #include <utility>
 
 #include "hybridtrack/io/text_file.hpp"
+#include "hybridtrack/io/toml_text.hpp"
 
 namespace hybridtrack::io {
 namespace {
@@ -27,88 +27,6 @@ struct RunConfigError {
 
 /// Domain of a number.
 enum class Domain { Any, Positive, NonNegative };
-
-std::string child(std::string_view path, std::string_view key) {
-  return path.empty() ? std::string(key) : fmt::format("{}.{}", path, key);
-}
-
-std::string element(std::string_view path, std::size_t index) {
-  return fmt::format("{}[{}]", path, index);
-}
-
-std::string_view type_name(const toml::node& node) {
-  switch (node.type()) {
-    case toml::node_type::table:
-      return "table";
-    case toml::node_type::array:
-      return "array";
-    case toml::node_type::string:
-      return "string";
-    case toml::node_type::integer:
-      return "integer";
-    case toml::node_type::floating_point:
-      return "floating-point number";
-    case toml::node_type::boolean:
-      return "boolean";
-    case toml::node_type::date:
-      return "date";
-    case toml::node_type::time:
-      return "time";
-    case toml::node_type::date_time:
-      return "date-time";
-    case toml::node_type::none:
-      break;
-  }
-  return "nothing";
-}
-
-/// The value as it would appear in the file (arrays abbreviated, tables as "{...}").
-std::string value_text(const toml::node& node) {
-  if (const auto* s = node.as_string()) return fmt::format("\"{}\"", s->get());
-  if (const auto* i = node.as_integer()) return fmt::format("{}", i->get());
-  if (const auto* f = node.as_floating_point()) {
-    std::string text = fmt::format("{}", f->get());
-    // Keep a float recognisable as one ("5.0", not "5"), as it was written.
-    if (text.find_first_of(".eEni") == std::string::npos) text += ".0";
-    return text;
-  }
-  if (const auto* b = node.as_boolean()) return b->get() ? "true" : "false";
-  if (const auto* a = node.as_array()) {
-    std::string out = "[";
-    for (std::size_t i = 0; i < a->size(); ++i) {
-      if (i > 0) out += ", ";
-      if (i == 8) {
-        out += "...";
-        break;
-      }
-      out += value_text((*a)[i]);
-    }
-    return out + "]";
-  }
-  if (node.is_table()) return "{...}";
-  std::ostringstream os;
-  if (const auto* d = node.as_date()) os << d->get();
-  if (const auto* t = node.as_time()) os << t->get();
-  if (const auto* dt = node.as_date_time()) os << dt->get();
-  return os.str();
-}
-
-/// "string \"abc\"", "integer 5", "array [1, 2]".
-std::string describe(const toml::node& node) {
-  if (node.is_table()) return "a table";
-  return fmt::format("{} {}", type_name(node), value_text(node));
-}
-
-std::uint32_t line_of(const toml::node& node) {
-  return node.source().begin.line;
-}
-
-/// A table being read: the table, its key path ("devices.em") and its line.
-struct Table {
-  const toml::table* table = nullptr;
-  std::string path;
-  std::uint32_t line = 0;
-};
 
 /// Builds a `RunConfig` from a parsed document; every failure throws `RunConfigError`.
 class RunConfigReader {
@@ -129,28 +47,28 @@ class RunConfigReader {
 
   /// A value outside its domain: "path: must be <requirement>, got <value>".
   [[noreturn]] void fail_value(const toml::node& node, std::string_view path, std::string_view requirement) const {
-    fail_at(ErrorCode::InvalidArgument, line_of(node), path,
-            fmt::format("must be {}, got {}", requirement, value_text(node)));
+    fail_at(ErrorCode::InvalidArgument, toml_line(node), path,
+            fmt::format("must be {}, got {}", requirement, toml_value_text(node)));
   }
 
   /// A value of the wrong kind: "path: expected <what>, got <type> <value>".
   [[noreturn]] void fail_type(const toml::node& node, std::string_view path, std::string_view expected) const {
-    fail_at(ErrorCode::Parse, line_of(node), path, fmt::format("expected {}, got {}", expected, describe(node)));
+    fail_at(ErrorCode::Parse, toml_line(node), path, fmt::format("expected {}, got {}", expected, toml_describe(node)));
   }
 
   // ---- tables and keys -----------------------------------------------------------------
   /// The sub-table `key` of `table`, or nullopt when absent.
-  std::optional<Table> optional_table(const Table& table, std::string_view key) const {
+  std::optional<TomlTable> optional_table(const TomlTable& table, std::string_view key) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return std::nullopt;
-    const std::string path = child(table.path, key);
+    const std::string path = key_path_child(table.path, key);
     const toml::table* sub = node->as_table();
     if (sub == nullptr) fail_type(*node, path, "a table");
-    return Table{sub, path, line_of(*node)};
+    return TomlTable{sub, path, toml_line(*node)};
   }
 
   /// Fails on the first key of `table` not in `allowed`, naming it, its line and the allowed keys.
-  void check_keys(const Table& table, std::initializer_list<std::string_view> allowed) const {
+  void check_keys(const TomlTable& table, std::initializer_list<std::string_view> allowed) const {
     for (const auto& [key, value] : *table.table) {
       bool known = false;
       for (const std::string_view name : allowed) known = known || key.str() == name;
@@ -158,13 +76,13 @@ class RunConfigReader {
       std::string list;
       for (const std::string_view name : allowed) list += (list.empty() ? "" : ", ") + std::string(name);
       std::uint32_t line = key.source().begin.line;
-      if (line == 0) line = line_of(value);
-      fail_at(ErrorCode::Parse, line, child(table.path, key.str()),
+      if (line == 0) line = toml_line(value);
+      fail_at(ErrorCode::Parse, line, key_path_child(table.path, key.str()),
               fmt::format("unknown key (allowed here: {})", list));
     }
   }
 
-  static const toml::node* find(const Table& table, std::string_view key) { return table.table->get(key); }
+  static const toml::node* find(const TomlTable& table, std::string_view key) { return table.table->get(key); }
 
   // ---- scalars -------------------------------------------------------------------------
   double number(const toml::node& node, const std::string& path, Domain domain) const {
@@ -182,20 +100,20 @@ class RunConfigReader {
     return value;
   }
 
-  std::optional<double> optional_number(const Table& table, std::string_view key, Domain domain) const {
+  std::optional<double> optional_number(const TomlTable& table, std::string_view key, Domain domain) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return std::nullopt;
-    return number(*node, child(table.path, key), domain);
+    return number(*node, key_path_child(table.path, key), domain);
   }
 
-  void read_number(const Table& table, std::string_view key, Domain domain, double& out) const {
+  void read_number(const TomlTable& table, std::string_view key, Domain domain, double& out) const {
     if (std::optional<double> value = optional_number(table, key, domain)) out = *value;
   }
 
-  std::optional<std::uint64_t> optional_seed(const Table& table, std::string_view key) const {
+  std::optional<std::uint64_t> optional_seed(const TomlTable& table, std::string_view key) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return std::nullopt;
-    const std::string path = child(table.path, key);
+    const std::string path = key_path_child(table.path, key);
     const auto* i = node->as_integer();
     if (i == nullptr) fail_type(*node, path, "an integer");
     if (i->get() < 0) fail_value(*node, path, ">= 0");
@@ -215,19 +133,19 @@ class RunConfigReader {
   }
 
   /// Sets `out` to the string `key` when present; `non_empty` rejects "".
-  void read_string(const Table& table, std::string_view key, bool non_empty, std::string& out) const {
+  void read_string(const TomlTable& table, std::string_view key, bool non_empty, std::string& out) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return;
-    const std::string path = child(table.path, key);
+    const std::string path = key_path_child(table.path, key);
     out = non_empty ? non_empty_string(*node, path) : string(*node, path);
   }
 
   /// Sets `out` to the string `key` when present; it must be one of `choices`.
-  void read_choice(const Table& table, std::string_view key, std::initializer_list<std::string_view> choices,
+  void read_choice(const TomlTable& table, std::string_view key, std::initializer_list<std::string_view> choices,
                    std::string& out) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return;
-    const std::string path = child(table.path, key);
+    const std::string path = key_path_child(table.path, key);
     std::string value = string(*node, path);
     for (const std::string_view choice : choices) {
       if (value == choice) {
@@ -245,58 +163,58 @@ class RunConfigReader {
     fail_value(*node, path, choices.size() == 2 ? list : fmt::format("one of {}", list));
   }
 
-  void read_bool(const Table& table, std::string_view key, bool& out) const {
+  void read_bool(const TomlTable& table, std::string_view key, bool& out) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return;
     const auto* b = node->as_boolean();
-    if (b == nullptr) fail_type(*node, child(table.path, key), "a boolean (true or false)");
+    if (b == nullptr) fail_type(*node, key_path_child(table.path, key), "a boolean (true or false)");
     out = b->get();
   }
 
   // ---- sections ------------------------------------------------------------------------
-  void read_run(const Table& table, RunConfig& config) const;
-  void read_simulation(const Table& table, SimulationConfig& config) const;
-  void read_calibration(const Table& table, CalibrationConfig& config) const;
-  void read_devices(const Table& table, RunConfig& config) const;
-  void read_device(const Table& table, DeviceConfig& config) const;
-  void read_fusion(const Table& table, FusionConfig& config) const;
-  void read_tools(const Table& table, ToolsConfig& config) const;
-  void read_output(const Table& table, OutputConfig& config) const;
+  void read_run(const TomlTable& table, RunConfig& config) const;
+  void read_simulation(const TomlTable& table, SimulationConfig& config) const;
+  void read_calibration(const TomlTable& table, CalibrationConfig& config) const;
+  void read_devices(const TomlTable& table, RunConfig& config) const;
+  void read_device(const TomlTable& table, DeviceConfig& config) const;
+  void read_fusion(const TomlTable& table, FusionConfig& config) const;
+  void read_tools(const TomlTable& table, ToolsConfig& config) const;
+  void read_output(const TomlTable& table, OutputConfig& config) const;
 
   std::string source_;
 };
 
-void RunConfigReader::read_run(const Table& table, RunConfig& config) const {
+void RunConfigReader::read_run(const TomlTable& table, RunConfig& config) const {
   check_keys(table, {"duration_s"});
   config.duration_s = optional_number(table, "duration_s", Domain::Positive);
 }
 
-void RunConfigReader::read_simulation(const Table& table, SimulationConfig& config) const {
+void RunConfigReader::read_simulation(const TomlTable& table, SimulationConfig& config) const {
   check_keys(table, {"scenario", "seed", "speed"});
   read_string(table, "scenario", true, config.scenario);
   config.seed = optional_seed(table, "seed");
   read_number(table, "speed", Domain::NonNegative, config.speed);
 }
 
-void RunConfigReader::read_calibration(const Table& table, CalibrationConfig& config) const {
+void RunConfigReader::read_calibration(const TomlTable& table, CalibrationConfig& config) const {
   check_keys(table, {"file", "method", "cache_dir"});
   read_string(table, "file", false, config.file);
   read_choice(table, "method", {"nearest", "trilinear", "poly", "rbf"}, config.method);
   read_string(table, "cache_dir", false, config.cache_dir);
 }
 
-void RunConfigReader::read_devices(const Table& table, RunConfig& config) const {
+void RunConfigReader::read_devices(const TomlTable& table, RunConfig& config) const {
   check_keys(table, {"optical", "em"});
-  if (const std::optional<Table> optical = optional_table(table, "optical")) read_device(*optical, config.optical);
-  if (const std::optional<Table> em = optional_table(table, "em")) read_device(*em, config.em);
+  if (const std::optional<TomlTable> optical = optional_table(table, "optical")) read_device(*optical, config.optical);
+  if (const std::optional<TomlTable> em = optional_table(table, "em")) read_device(*em, config.em);
 }
 
-void RunConfigReader::read_device(const Table& table, DeviceConfig& config) const {
+void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) const {
   check_keys(table, {"latency_s"});
   config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
 }
 
-void RunConfigReader::read_fusion(const Table& table, FusionConfig& config) const {
+void RunConfigReader::read_fusion(const TomlTable& table, FusionConfig& config) const {
   check_keys(table, {"mode", "reference", "error_limit_mm", "max_optical_age_s", "max_em_age_s", "missing_after_s",
                      "handover_s", "bias_time_constant_s", "calibrate_latency"});
   read_choice(table, "mode", {"fused", "arbitration"}, config.mode);
@@ -312,37 +230,37 @@ void RunConfigReader::read_fusion(const Table& table, FusionConfig& config) cons
   // A measurement goes Stale before it goes Missing, never the other way round.
   if (config.missing_after_s) {
     const toml::node& missing = *find(table, "missing_after_s");
-    const std::string path = child(table.path, "missing_after_s");
+    const std::string path = key_path_child(table.path, "missing_after_s");
     for (const auto& [key, age] : {std::pair{std::string_view("max_optical_age_s"), config.max_optical_age_s},
                                    std::pair{std::string_view("max_em_age_s"), config.max_em_age_s}}) {
       if (age && *config.missing_after_s < *age) {
-        fail_value(missing, path, fmt::format(">= {} = {}", child(table.path, key), *age));
+        fail_value(missing, path, fmt::format(">= {} = {}", key_path_child(table.path, key), *age));
       }
     }
   }
 }
 
-void RunConfigReader::read_tools(const Table& table, ToolsConfig& config) const {
+void RunConfigReader::read_tools(const TomlTable& table, ToolsConfig& config) const {
   check_keys(table, {"track"});
   const toml::node* node = find(table, "track");
   if (node == nullptr) return;
-  const std::string path = child(table.path, "track");
+  const std::string path = key_path_child(table.path, "track");
   const toml::array* array = node->as_array();
   if (array == nullptr) fail_type(*node, path, "an array of tool names");
   std::set<std::string> seen;
   config.track.clear();
   for (std::size_t i = 0; i < array->size(); ++i) {
     const toml::node& item = (*array)[i];
-    std::string name = non_empty_string(item, element(path, i));
+    std::string name = non_empty_string(item, key_path_element(path, i));
     if (!seen.insert(name).second) {
-      fail_at(ErrorCode::InvalidArgument, line_of(item), element(path, i),
-              fmt::format("tool name {} is listed twice", value_text(item)));
+      fail_at(ErrorCode::InvalidArgument, toml_line(item), key_path_element(path, i),
+              fmt::format("tool name {} is listed twice", toml_value_text(item)));
     }
     config.track.push_back(std::move(name));
   }
 }
 
-void RunConfigReader::read_output(const Table& table, OutputConfig& config) const {
+void RunConfigReader::read_output(const TomlTable& table, OutputConfig& config) const {
   check_keys(table, {"view", "poses_csv", "summary_json"});
   read_choice(table, "view", {"auto", "live", "lines", "none"}, config.view);
   read_string(table, "poses_csv", false, config.poses_csv);
@@ -350,16 +268,16 @@ void RunConfigReader::read_output(const Table& table, OutputConfig& config) cons
 }
 
 RunConfig RunConfigReader::read(const toml::table& root) const {
-  const Table top{&root, "", 0};
+  const TomlTable top{&root, "", 0};
   check_keys(top, {"run", "simulation", "calibration", "devices", "fusion", "tools", "output"});
   RunConfig config;
-  if (const std::optional<Table> t = optional_table(top, "run")) read_run(*t, config);
-  if (const std::optional<Table> t = optional_table(top, "simulation")) read_simulation(*t, config.simulation);
-  if (const std::optional<Table> t = optional_table(top, "calibration")) read_calibration(*t, config.calibration);
-  if (const std::optional<Table> t = optional_table(top, "devices")) read_devices(*t, config);
-  if (const std::optional<Table> t = optional_table(top, "fusion")) read_fusion(*t, config.fusion);
-  if (const std::optional<Table> t = optional_table(top, "tools")) read_tools(*t, config.tools);
-  if (const std::optional<Table> t = optional_table(top, "output")) read_output(*t, config.output);
+  if (const std::optional<TomlTable> t = optional_table(top, "run")) read_run(*t, config);
+  if (const std::optional<TomlTable> t = optional_table(top, "simulation")) read_simulation(*t, config.simulation);
+  if (const std::optional<TomlTable> t = optional_table(top, "calibration")) read_calibration(*t, config.calibration);
+  if (const std::optional<TomlTable> t = optional_table(top, "devices")) read_devices(*t, config);
+  if (const std::optional<TomlTable> t = optional_table(top, "fusion")) read_fusion(*t, config.fusion);
+  if (const std::optional<TomlTable> t = optional_table(top, "tools")) read_tools(*t, config.tools);
+  if (const std::optional<TomlTable> t = optional_table(top, "output")) read_output(*t, config.output);
   return config;
 }
 

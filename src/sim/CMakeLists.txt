@@ -25,6 +25,7 @@ hybridtrack_module(sim
     ${embedded_header}
   DEPS
     hybridtrack::core
-    hybridtrack::registration)
+    hybridtrack::registration
+    hybridtrack::io)
 target_link_libraries(hybridtrack_sim PRIVATE tomlplusplus::tomlplusplus)
 target_include_directories(hybridtrack_sim PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

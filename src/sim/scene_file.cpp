@@ -18,6 +18,8 @@
 #include <utility>
 #include <vector>
 
+#include "hybridtrack/io/toml_text.hpp"
+
 namespace hybridtrack::sim {
 namespace {
 
@@ -37,87 +39,12 @@ enum class FrameRule {
 /// Domain of a number.
 enum class Domain { Any, Positive, NonNegative };
 
-std::string child(std::string_view path, std::string_view key) {
-  return path.empty() ? std::string(key) : fmt::format("{}.{}", path, key);
-}
-
-std::string element(std::string_view path, std::size_t index) {
-  return fmt::format("{}[{}]", path, index);
-}
-
-std::string_view type_name(const toml::node& node) {
-  switch (node.type()) {
-    case toml::node_type::table:
-      return "table";
-    case toml::node_type::array:
-      return "array";
-    case toml::node_type::string:
-      return "string";
-    case toml::node_type::integer:
-      return "integer";
-    case toml::node_type::floating_point:
-      return "floating-point number";
-    case toml::node_type::boolean:
-      return "boolean";
-    case toml::node_type::date:
-      return "date";
-    case toml::node_type::time:
-      return "time";
-    case toml::node_type::date_time:
-      return "date-time";
-    case toml::node_type::none:
-      break;
-  }
-  return "nothing";
-}
-
-/// The value as it would appear in the file (arrays abbreviated, tables as "{...}").
-std::string value_text(const toml::node& node) {
-  if (const auto* s = node.as_string()) return fmt::format("\"{}\"", s->get());
-  if (const auto* i = node.as_integer()) return fmt::format("{}", i->get());
-  if (const auto* f = node.as_floating_point()) {
-    std::string text = fmt::format("{}", f->get());
-    // Keep a float recognisable as one ("5.0", not "5"), as it was written.
-    if (text.find_first_of(".eEni") == std::string::npos) text += ".0";
-    return text;
-  }
-  if (const auto* b = node.as_boolean()) return b->get() ? "true" : "false";
-  if (const auto* a = node.as_array()) {
-    std::string out = "[";
-    for (std::size_t i = 0; i < a->size(); ++i) {
-      if (i > 0) out += ", ";
-      if (i == 8) {
-        out += "...";
-        break;
-      }
-      out += value_text((*a)[i]);
-    }
-    return out + "]";
-  }
-  if (node.is_table()) return "{...}";
-  std::ostringstream os;
-  if (const auto* d = node.as_date()) os << d->get();
-  if (const auto* t = node.as_time()) os << t->get();
-  if (const auto* dt = node.as_date_time()) os << dt->get();
-  return os.str();
-}
-
-/// "string \"abc\"", "integer 5", "array [1, 2]".
-std::string describe(const toml::node& node) {
-  if (node.is_table()) return "a table";
-  return fmt::format("{} {}", type_name(node), value_text(node));
-}
-
-std::uint32_t line_of(const toml::node& node) {
-  return node.source().begin.line;
-}
-
-/// A table being read: the table, its key path ("tools[0].start") and its line.
-struct Table {
-  const toml::table* table = nullptr;
-  std::string path;
-  std::uint32_t line = 0;
-};
+using io::key_path_child;
+using io::key_path_element;
+using io::toml_describe;
+using io::toml_line;
+using io::toml_value_text;
+using io::TomlTable;
 
 /// Builds a `Scene` from a parsed document; every failure throws `SceneFileError`.
 class SceneReader {
@@ -138,24 +65,24 @@ class SceneReader {
 
   /// A value outside its domain: "path: must be <requirement>, got <value>".
   [[noreturn]] void fail_value(const toml::node& node, std::string_view path, std::string_view requirement) const {
-    fail_at(ErrorCode::InvalidArgument, line_of(node), path,
-            fmt::format("must be {}, got {}", requirement, value_text(node)));
+    fail_at(ErrorCode::InvalidArgument, toml_line(node), path,
+            fmt::format("must be {}, got {}", requirement, toml_value_text(node)));
   }
 
   /// A value of the wrong kind: "path: expected <what>, got <type> <value>".
   [[noreturn]] void fail_type(const toml::node& node, std::string_view path, std::string_view expected) const {
-    fail_at(ErrorCode::Parse, line_of(node), path, fmt::format("expected {}, got {}", expected, describe(node)));
+    fail_at(ErrorCode::Parse, toml_line(node), path, fmt::format("expected {}, got {}", expected, toml_describe(node)));
   }
 
   // ---- tables and keys -----------------------------------------------------------------
-  Table as_table(const toml::node& node, std::string path) const {
+  TomlTable as_table(const toml::node& node, std::string path) const {
     const toml::table* table = node.as_table();
     if (table == nullptr) fail_type(node, path, "a table");
-    return Table{table, std::move(path), line_of(node)};
+    return TomlTable{table, std::move(path), toml_line(node)};
   }
 
   /// Fails on the first key of `table` not in `allowed`, naming it, its line and the allowed keys.
-  void check_keys(const Table& table, std::initializer_list<std::string_view> allowed) const {
+  void check_keys(const TomlTable& table, std::initializer_list<std::string_view> allowed) const {
     for (const auto& [key, value] : *table.table) {
       bool known = false;
       for (const std::string_view name : allowed) known = known || key.str() == name;
@@ -163,15 +90,15 @@ class SceneReader {
       std::string list;
       for (const std::string_view name : allowed) list += (list.empty() ? "" : ", ") + std::string(name);
       std::uint32_t line = key.source().begin.line;
-      if (line == 0) line = line_of(value);
-      fail_at(ErrorCode::Parse, line, child(table.path, key.str()),
+      if (line == 0) line = toml_line(value);
+      fail_at(ErrorCode::Parse, line, key_path_child(table.path, key.str()),
               fmt::format("unknown key (allowed here: {})", list));
     }
   }
 
-  static const toml::node* find(const Table& table, std::string_view key) { return table.table->get(key); }
+  static const toml::node* find(const TomlTable& table, std::string_view key) { return table.table->get(key); }
 
-  const toml::node& need(const Table& table, std::string_view key) const {
+  const toml::node& need(const TomlTable& table, std::string_view key) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) {
       fail_at(ErrorCode::Parse, table.line, table.path, fmt::format("missing required key '{}'", key));
@@ -195,14 +122,15 @@ class SceneReader {
     return value;
   }
 
-  double number(const Table& table, std::string_view key, Domain domain = Domain::Any) const {
-    return number(need(table, key), child(table.path, key), domain);
+  double number(const TomlTable& table, std::string_view key, Domain domain = Domain::Any) const {
+    return number(need(table, key), key_path_child(table.path, key), domain);
   }
 
-  std::optional<double> optional_number(const Table& table, std::string_view key, Domain domain = Domain::Any) const {
+  std::optional<double> optional_number(const TomlTable& table, std::string_view key,
+                                        Domain domain = Domain::Any) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return std::nullopt;
-    return number(*node, child(table.path, key), domain);
+    return number(*node, key_path_child(table.path, key), domain);
   }
 
   /// An integer in [lo, hi].
@@ -217,11 +145,11 @@ class SceneReader {
     return value;
   }
 
-  std::int64_t integer(const Table& table, std::string_view key, std::int64_t lo, std::int64_t hi) const {
-    return integer(need(table, key), child(table.path, key), lo, hi);
+  std::int64_t integer(const TomlTable& table, std::string_view key, std::int64_t lo, std::int64_t hi) const {
+    return integer(need(table, key), key_path_child(table.path, key), lo, hi);
   }
 
-  std::uint64_t seed(const Table& table, std::string_view key) const {
+  std::uint64_t seed(const TomlTable& table, std::string_view key) const {
     return static_cast<std::uint64_t>(integer(table, key, 0, std::numeric_limits<std::int64_t>::max()));
   }
 
@@ -231,13 +159,13 @@ class SceneReader {
     return s->get();
   }
 
-  std::string string(const Table& table, std::string_view key) const {
-    return string(need(table, key), child(table.path, key));
+  std::string string(const TomlTable& table, std::string_view key) const {
+    return string(need(table, key), key_path_child(table.path, key));
   }
 
-  std::string name(const Table& table) const {
+  std::string name(const TomlTable& table) const {
     std::string value = string(table, "name");
-    if (value.empty()) fail_value(need(table, "name"), child(table.path, "name"), "a non-empty string");
+    if (value.empty()) fail_value(need(table, "name"), key_path_child(table.path, "name"), "a non-empty string");
     return value;
   }
 
@@ -246,10 +174,10 @@ class SceneReader {
     const toml::array* array = node.as_array();
     if (array == nullptr) fail_type(node, path, fmt::format("an array of {} numbers", N));
     if (array->size() != N) {
-      fail_at(ErrorCode::Parse, line_of(node), path, fmt::format("expected {} numbers, got {}", N, array->size()));
+      fail_at(ErrorCode::Parse, toml_line(node), path, fmt::format("expected {} numbers, got {}", N, array->size()));
     }
     std::array<double, N> out{};
-    for (std::size_t i = 0; i < N; ++i) out[i] = number((*array)[i], element(path, i), domain);
+    for (std::size_t i = 0; i < N; ++i) out[i] = number((*array)[i], key_path_element(path, i), domain);
     return out;
   }
 
@@ -258,62 +186,62 @@ class SceneReader {
     return {v[0], v[1], v[2]};
   }
 
-  Eigen::Vector3d vec3(const Table& table, std::string_view key, Domain domain = Domain::Any) const {
-    return vec3(need(table, key), child(table.path, key), domain);
+  Eigen::Vector3d vec3(const TomlTable& table, std::string_view key, Domain domain = Domain::Any) const {
+    return vec3(need(table, key), key_path_child(table.path, key), domain);
   }
 
-  std::optional<Eigen::Vector3d> optional_vec3(const Table& table, std::string_view key,
+  std::optional<Eigen::Vector3d> optional_vec3(const TomlTable& table, std::string_view key,
                                                Domain domain = Domain::Any) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return std::nullopt;
-    return vec3(*node, child(table.path, key), domain);
+    return vec3(*node, key_path_child(table.path, key), domain);
   }
 
   /// An array of tables (`[[a.b]]` or `b = [{...}, {...}]`); empty when the key is absent.
-  std::vector<Table> tables(const Table& table, std::string_view key) const {
-    std::vector<Table> out;
+  std::vector<TomlTable> tables(const TomlTable& table, std::string_view key) const {
+    std::vector<TomlTable> out;
     const toml::node* node = find(table, key);
     if (node == nullptr) return out;
-    const std::string path = child(table.path, key);
+    const std::string path = key_path_child(table.path, key);
     const toml::array* array = node->as_array();
     if (array == nullptr) fail_type(*node, path, fmt::format("an array of tables ([[{}]])", path));
-    for (std::size_t i = 0; i < array->size(); ++i) out.push_back(as_table((*array)[i], element(path, i)));
+    for (std::size_t i = 0; i < array->size(); ++i) out.push_back(as_table((*array)[i], key_path_element(path, i)));
     return out;
   }
 
   // ---- poses and trajectories ----------------------------------------------------------
   Pose pose(const toml::node& node, const std::string& path, FrameRule rule) const;
-  Pose pose(const Table& table, std::string_view key, FrameRule rule) const {
-    return pose(need(table, key), child(table.path, key), rule);
+  Pose pose(const TomlTable& table, std::string_view key, FrameRule rule) const {
+    return pose(need(table, key), key_path_child(table.path, key), rule);
   }
-  Trajectory trajectory(const Table& owner, const Pose& start, FrameRule rule) const;
-  void append_segment(TrajectoryBuilder& builder, const Table& segment, FrameRule rule) const;
+  Trajectory trajectory(const TomlTable& owner, const Pose& start, FrameRule rule) const;
+  void append_segment(TrajectoryBuilder& builder, const TomlTable& segment, FrameRule rule) const;
 
   // ---- sections ------------------------------------------------------------------------
-  void read_optical(const Table& table, Scene& scene);
-  void read_em(const Table& table, Scene& scene);
-  ToolSpec read_tool(const Table& table, std::size_t index, std::set<std::uint32_t>& ids);
-  DistorterSpec read_distorter(const Table& table) const;
-  OccluderSpec read_occluder(const Table& table) const;
-  SceneEvent read_event(const Table& table, double duration_s) const;
+  void read_optical(const TomlTable& table, Scene& scene);
+  void read_em(const TomlTable& table, Scene& scene);
+  ToolSpec read_tool(const TomlTable& table, std::size_t index, std::set<std::uint32_t>& ids);
+  DistorterSpec read_distorter(const TomlTable& table) const;
+  OccluderSpec read_occluder(const TomlTable& table) const;
+  SceneEvent read_event(const TomlTable& table, double duration_s) const;
 
   /// Fails when `trajectory` runs past the scene's end.
-  void check_end(const Trajectory& trajectory, const Table& owner, double duration_s) const {
+  void check_end(const Trajectory& trajectory, const TomlTable& owner, double duration_s) const {
     const double end = trajectory.end_time_s();
     if (end > duration_s * (1.0 + 1e-12)) {
       const toml::node* node = find(owner, "trajectory");
-      fail_at(ErrorCode::InvalidArgument, node != nullptr ? line_of(*node) : owner.line,
-              child(owner.path, "trajectory"),
+      fail_at(ErrorCode::InvalidArgument, node != nullptr ? toml_line(*node) : owner.line,
+              key_path_child(owner.path, "trajectory"),
               fmt::format("ends at {} s, after the scene's duration_s = {} s", end, duration_s));
     }
   }
 
   /// Fails when `name` was already used in `names` (e.g. two tools called "Stylus").
-  void check_unique(std::set<std::string>& names, const Table& table, std::string_view what) const {
+  void check_unique(std::set<std::string>& names, const TomlTable& table, std::string_view what) const {
     const toml::node& node = need(table, "name");
-    if (!names.insert(string(node, child(table.path, "name"))).second) {
-      fail_at(ErrorCode::InvalidArgument, line_of(node), child(table.path, "name"),
-              fmt::format("{} name {} is used twice", what, value_text(node)));
+    if (!names.insert(string(node, key_path_child(table.path, "name"))).second) {
+      fail_at(ErrorCode::InvalidArgument, toml_line(node), key_path_child(table.path, "name"),
+              fmt::format("{} name {} is used twice", what, toml_value_text(node)));
     }
   }
 
@@ -324,10 +252,10 @@ class SceneReader {
 };
 
 Pose SceneReader::pose(const toml::node& node, const std::string& path, FrameRule rule) const {
-  const Table table = as_table(node, path);
+  const TomlTable table = as_table(node, path);
   if (rule == FrameRule::ToolLocal) {
     if (const toml::node* frame = find(table, "frame")) {
-      fail_at(ErrorCode::Parse, line_of(*frame), child(path, "frame"),
+      fail_at(ErrorCode::Parse, toml_line(*frame), key_path_child(path, "frame"),
               "not allowed here: this pose is relative to its tool");
     }
     check_keys(table, {"position_mm", "rotation_deg", "quaternion"});
@@ -338,11 +266,11 @@ Pose SceneReader::pose(const toml::node& node, const std::string& path, FrameRul
   const toml::node* rotvec_node = find(table, "rotation_deg");
   const toml::node* quat_node = find(table, "quaternion");
   if (rotvec_node != nullptr && quat_node != nullptr) {
-    fail_at(ErrorCode::Parse, line_of(*quat_node), path, "give rotation_deg or quaternion, not both");
+    fail_at(ErrorCode::Parse, toml_line(*quat_node), path, "give rotation_deg or quaternion, not both");
   }
   Pose local;
   if (quat_node != nullptr) {
-    const std::string qpath = child(path, "quaternion");
+    const std::string qpath = key_path_child(path, "quaternion");
     const std::array<double, 4> q = numbers<4>(*quat_node, qpath);
     Result<Pose> p = Pose::from_quaternion(Eigen::Quaterniond(q[0], q[1], q[2], q[3]), t, kTextRotationTolerance);
     if (!p) {
@@ -352,7 +280,7 @@ Pose SceneReader::pose(const toml::node& node, const std::string& path, FrameRul
     local = *p;
   } else {
     Eigen::Vector3d rotvec_deg = Eigen::Vector3d::Zero();
-    if (rotvec_node != nullptr) rotvec_deg = vec3(*rotvec_node, child(path, "rotation_deg"));
+    if (rotvec_node != nullptr) rotvec_deg = vec3(*rotvec_node, key_path_child(path, "rotation_deg"));
     Result<Pose> p = Pose::from_rotation_vector(rotvec_deg * deg_to_rad(1.0), t);
     if (!p) fail_at(ErrorCode::InvalidArgument, table.line, path, p.error().message);
     local = *p;
@@ -360,7 +288,7 @@ Pose SceneReader::pose(const toml::node& node, const std::string& path, FrameRul
 
   const toml::node* frame_node = find(table, "frame");
   if (frame_node == nullptr) return local;
-  const std::string fpath = child(path, "frame");
+  const std::string fpath = key_path_child(path, "frame");
   const std::string frame = string(*frame_node, fpath);
   if (frame != "world" && frame != "em" && frame != "opt") {
     fail_type(*frame_node, fpath, "\"world\", \"em\" or \"opt\"");
@@ -368,20 +296,20 @@ Pose SceneReader::pose(const toml::node& node, const std::string& path, FrameRul
   if (frame == "world") return local;
   if (frame == "opt") {
     if (rule == FrameRule::WorldOnly) {
-      fail_at(ErrorCode::InvalidArgument, line_of(*frame_node), fpath,
+      fail_at(ErrorCode::InvalidArgument, toml_line(*frame_node), fpath,
               "\"opt\" is not available here: the camera bar pose is given in the world frame");
     }
     return *T_world_opt_ * local;
   }
   if (rule != FrameRule::Any) {
-    fail_at(ErrorCode::InvalidArgument, line_of(*frame_node), fpath,
+    fail_at(ErrorCode::InvalidArgument, toml_line(*frame_node), fpath,
             "\"em\" is not available here: the emitter's start pose T_world_em(0) is defined by [em].pose, "
             "which may itself be given in \"world\" or \"opt\"");
   }
   return *T_world_em0_ * local;
 }
 
-void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segment, FrameRule rule) const {
+void SceneReader::append_segment(TrajectoryBuilder& builder, const TomlTable& segment, FrameRule rule) const {
   const std::string type = string(segment, "type");
   Result<void> done;
   if (type == "hold") {
@@ -395,22 +323,22 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
     check_keys(segment, {"type", "origin", "counts", "spacing_mm", "tool_rotation_deg", "move_s", "dwell_s"});
     const Pose origin = pose(segment, "origin", rule);
     const toml::node& counts_node = need(segment, "counts");
-    const std::string cpath = child(segment.path, "counts");
+    const std::string cpath = key_path_child(segment.path, "counts");
     const toml::array* counts_array = counts_node.as_array();
     if (counts_array == nullptr) fail_type(counts_node, cpath, "an array of 3 integers [nx, ny, nz]");
     if (counts_array->size() != 3) {
-      fail_at(ErrorCode::Parse, line_of(counts_node), cpath,
+      fail_at(ErrorCode::Parse, toml_line(counts_node), cpath,
               fmt::format("expected 3 integers, got {}", counts_array->size()));
     }
     std::array<int, 3> counts{};
     for (std::size_t a = 0; a < 3; ++a) {
-      counts[a] = static_cast<int>(integer((*counts_array)[a], element(cpath, a), 1, 1'000'000));
+      counts[a] = static_cast<int>(integer((*counts_array)[a], key_path_element(cpath, a), 1, 1'000'000));
     }
     const double spacing_mm = number(segment, "spacing_mm", Domain::Positive);
     const Eigen::Vector3d rotation_deg = optional_vec3(segment, "tool_rotation_deg").value_or(Eigen::Vector3d::Zero());
     const Result<Pose> rotation = Pose::from_rotation_vector(rotation_deg * deg_to_rad(1.0), Eigen::Vector3d::Zero());
     if (!rotation) {
-      fail_at(ErrorCode::InvalidArgument, segment.line, child(segment.path, "tool_rotation_deg"),
+      fail_at(ErrorCode::InvalidArgument, segment.line, key_path_child(segment.path, "tool_rotation_deg"),
               rotation.error().message);
     }
     const double move_s = number(segment, "move_s", Domain::Positive);
@@ -422,7 +350,7 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
     const Eigen::Vector3d half_extent_mm = vec3(segment, "half_extent_mm", Domain::NonNegative);
     const double max_angle_deg = number(segment, "max_angle_deg", Domain::NonNegative);
     if (max_angle_deg > 180.0)
-      fail_value(need(segment, "max_angle_deg"), child(segment.path, "max_angle_deg"), "<= 180");
+      fail_value(need(segment, "max_angle_deg"), key_path_child(segment.path, "max_angle_deg"), "<= 180");
     const int count = static_cast<int>(integer(segment, "count", 1, 1'000'000));
     const double move_s = number(segment, "move_s", Domain::Positive);
     const double dwell_s = number(segment, "dwell_s", Domain::Positive);
@@ -437,7 +365,7 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
     const double min_period_s = number(segment, "min_period_s", Domain::Positive);
     const double max_period_s = number(segment, "max_period_s", Domain::Positive);
     if (max_period_s < min_period_s) {
-      fail_value(need(segment, "max_period_s"), child(segment.path, "max_period_s"),
+      fail_value(need(segment, "max_period_s"), key_path_child(segment.path, "max_period_s"),
                  fmt::format(">= min_period_s = {}", min_period_s));
     }
     const double return_s = optional_number(segment, "return_s", Domain::Positive).value_or(1.0);
@@ -450,13 +378,13 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
     const Eigen::Vector3d pole = optional_vec3(segment, "pole").value_or(Eigen::Vector3d::UnitZ());
     const double cap_angle_deg = number(segment, "cap_angle_deg", Domain::Positive);
     if (cap_angle_deg > 180.0)
-      fail_value(need(segment, "cap_angle_deg"), child(segment.path, "cap_angle_deg"), "<= 180");
+      fail_value(need(segment, "cap_angle_deg"), key_path_child(segment.path, "cap_angle_deg"), "<= 180");
     const double turns = number(segment, "turns", Domain::Positive);
     const double duration_s = number(segment, "duration_s", Domain::Positive);
     const double move_s = optional_number(segment, "move_s", Domain::Positive).value_or(1.0);
     done = builder.surface_trace(center, radius_mm, pole, deg_to_rad(cap_angle_deg), turns, duration_s, move_s);
   } else {
-    fail_type(need(segment, "type"), child(segment.path, "type"),
+    fail_type(need(segment, "type"), key_path_child(segment.path, "type"),
               "\"hold\", \"move\", \"grid\", \"random_poses\", \"smooth_random\" or \"surface_trace\"");
   }
   if (!done) {
@@ -464,20 +392,20 @@ void SceneReader::append_segment(TrajectoryBuilder& builder, const Table& segmen
   }
 }
 
-Trajectory SceneReader::trajectory(const Table& owner, const Pose& start, FrameRule rule) const {
+Trajectory SceneReader::trajectory(const TomlTable& owner, const Pose& start, FrameRule rule) const {
   TrajectoryBuilder builder(start, 0.0);
-  for (const Table& segment : tables(owner, "trajectory")) append_segment(builder, segment, rule);
+  for (const TomlTable& segment : tables(owner, "trajectory")) append_segment(builder, segment, rule);
   return builder.build();
 }
 
-void SceneReader::read_optical(const Table& table, Scene& scene) {
+void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
   check_keys(table, {"pose", "device_id", "baseline_mm", "min_depth_mm", "max_depth_mm", "half_angle_x_deg",
                      "half_angle_y_deg", "angular_sigma_deg", "floor_sigma_mm", "led_slot_s", "frame_overhead_s",
                      "latency_s", "clock_offset_s"});
   OpticalTrackerConfig& c = scene.optical;
   if (const toml::node* id = find(table, "device_id")) {
     c.device_id = static_cast<std::uint32_t>(
-        integer(*id, child(table.path, "device_id"), 0, std::numeric_limits<std::uint32_t>::max()));
+        integer(*id, key_path_child(table.path, "device_id"), 0, std::numeric_limits<std::uint32_t>::max()));
   }
   c.baseline_mm = optional_number(table, "baseline_mm").value_or(c.baseline_mm);
   c.min_depth_mm = optional_number(table, "min_depth_mm").value_or(c.min_depth_mm);
@@ -486,7 +414,7 @@ void SceneReader::read_optical(const Table& table, Scene& scene) {
   const auto read_half_angle = [&](std::string_view key, double& out_rad) {
     const std::optional<double> deg = optional_number(table, key, Domain::Positive);
     if (!deg) return;
-    if (*deg >= 90.0) fail_value(need(table, key), child(table.path, key), "in (0, 90)");
+    if (*deg >= 90.0) fail_value(need(table, key), key_path_child(table.path, key), "in (0, 90)");
     out_rad = deg_to_rad(*deg);
   };
   read_half_angle("half_angle_x_deg", c.half_angle_x_rad);
@@ -504,20 +432,20 @@ void SceneReader::read_optical(const Table& table, Scene& scene) {
   T_world_opt_ = scene.T_world_opt;
 }
 
-void SceneReader::read_em(const Table& table, Scene& scene) {
+void SceneReader::read_em(const TomlTable& table, Scene& scene) {
   check_keys(table,
              {"pose", "trajectory", "device_id", "rate_hz", "coil_gain_error", "coil_tilt_deg", "position_noise_mm",
               "noise_range_mm", "hemisphere", "earth_field_world", "max_range_mm", "latency_s", "clock_offset_s"});
   EmDeviceSpec& em = scene.em;
   if (const toml::node* id = find(table, "device_id")) {
     em.device_id = static_cast<std::uint32_t>(
-        integer(*id, child(table.path, "device_id"), 0, std::numeric_limits<std::uint32_t>::max()));
+        integer(*id, key_path_child(table.path, "device_id"), 0, std::numeric_limits<std::uint32_t>::max()));
   }
   em.rate_hz = optional_number(table, "rate_hz", Domain::Positive).value_or(em.rate_hz);
   if (auto gain = optional_vec3(table, "coil_gain_error")) {
     for (int k = 0; k < 3; ++k) {
       if ((*gain)(k) <= -1.0) {
-        fail_value(need(table, "coil_gain_error"), child(table.path, "coil_gain_error"),
+        fail_value(need(table, "coil_gain_error"), key_path_child(table.path, "coil_gain_error"),
                    "> -1 in every entry (coil gain 1 + error must stay positive)");
       }
     }
@@ -525,7 +453,8 @@ void SceneReader::read_em(const Table& table, Scene& scene) {
   }
   if (auto tilt_deg = optional_vec3(table, "coil_tilt_deg")) {
     if (tilt_deg->cwiseAbs().maxCoeff() >= 45.0) {
-      fail_value(need(table, "coil_tilt_deg"), child(table.path, "coil_tilt_deg"), "less than 45 deg in magnitude");
+      fail_value(need(table, "coil_tilt_deg"), key_path_child(table.path, "coil_tilt_deg"),
+                 "less than 45 deg in magnitude");
     }
     em.coil_tilt_rad = *tilt_deg * deg_to_rad(1.0);
   }
@@ -533,7 +462,7 @@ void SceneReader::read_em(const Table& table, Scene& scene) {
       optional_number(table, "position_noise_mm", Domain::NonNegative).value_or(em.position_noise_mm);
   em.noise_range_mm = optional_number(table, "noise_range_mm", Domain::Positive).value_or(em.noise_range_mm);
   if (const toml::node* h = find(table, "hemisphere")) {
-    const std::string hpath = child(table.path, "hemisphere");
+    const std::string hpath = key_path_child(table.path, "hemisphere");
     const std::string value = string(*h, hpath);
     bool found = false;
     for (const Hemisphere candidate : {Hemisphere::Forward, Hemisphere::Aft, Hemisphere::Upper, Hemisphere::Lower,
@@ -555,7 +484,7 @@ void SceneReader::read_em(const Table& table, Scene& scene) {
   scene.T_world_em = trajectory(table, start, FrameRule::Any);
 }
 
-ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<std::uint32_t>& ids) {
+ToolSpec SceneReader::read_tool(const TomlTable& table, std::size_t index, std::set<std::uint32_t>& ids) {
   check_keys(table, {"name", "id", "leds", "led", "led_half_angle_deg", "tip_mm", "em_sensor", "start", "trajectory"});
   ToolSpec tool;
   tool.name = name(table);
@@ -563,30 +492,31 @@ ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<
   std::uint32_t id = static_cast<std::uint32_t>(index);
   if (const toml::node* id_node = find(table, "id")) {
     id = static_cast<std::uint32_t>(
-        integer(*id_node, child(table.path, "id"), 0, std::numeric_limits<std::uint32_t>::max()));
+        integer(*id_node, key_path_child(table.path, "id"), 0, std::numeric_limits<std::uint32_t>::max()));
   }
   if (!ids.insert(id).second) {
     const toml::node* id_node = find(table, "id");
-    fail_at(ErrorCode::InvalidArgument, id_node != nullptr ? line_of(*id_node) : table.line, child(table.path, "id"),
+    fail_at(ErrorCode::InvalidArgument, id_node != nullptr ? toml_line(*id_node) : table.line,
+            key_path_child(table.path, "id"),
             fmt::format("tool id {} is used twice (the default id is the tool's index in [[tools]])", id));
   }
 
   // LEDs: a preset or explicit [[tools.led]] tables.
   const toml::node* leds_node = find(table, "leds");
-  const std::vector<Table> led_tables = tables(table, "led");
+  const std::vector<TomlTable> led_tables = tables(table, "led");
   const std::optional<double> half_angle_deg = optional_number(table, "led_half_angle_deg");
   const std::optional<Eigen::Vector3d> tip = optional_vec3(table, "tip_mm");
   if (half_angle_deg && !(*half_angle_deg > 0.0 && *half_angle_deg <= 90.0)) {
-    fail_value(need(table, "led_half_angle_deg"), child(table.path, "led_half_angle_deg"), "in (0, 90]");
+    fail_value(need(table, "led_half_angle_deg"), key_path_child(table.path, "led_half_angle_deg"), "in (0, 90]");
   }
   std::optional<OpticalTool> preset;
   std::vector<Eigen::Vector3d> p_leds;
   std::vector<Eigen::Vector3d> n_leds;
   bool has_leds = true;
   if (leds_node != nullptr) {
-    const std::string lpath = child(table.path, "leds");
+    const std::string lpath = key_path_child(table.path, "leds");
     if (!led_tables.empty()) {
-      fail_at(ErrorCode::Parse, line_of(*find(table, "led")), child(table.path, "led"),
+      fail_at(ErrorCode::Parse, toml_line(*find(table, "led")), key_path_child(table.path, "led"),
               "give either leds = \"...\" or [[tools.led]] tables, not both");
     }
     const std::string leds = string(*leds_node, lpath);
@@ -597,8 +527,8 @@ ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<
     } else if (leds == "none") {
       has_leds = false;
       if (half_angle_deg) {
-        fail_at(ErrorCode::InvalidArgument, line_of(*find(table, "led_half_angle_deg")),
-                child(table.path, "led_half_angle_deg"), "has no meaning with leds = \"none\"");
+        fail_at(ErrorCode::InvalidArgument, toml_line(*find(table, "led_half_angle_deg")),
+                key_path_child(table.path, "led_half_angle_deg"), "has no meaning with leds = \"none\"");
       }
     } else {
       fail_type(*leds_node, lpath, "\"stylus16\", \"reference4\" or \"none\" (or [[tools.led]] tables)");
@@ -607,11 +537,12 @@ ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<
     fail_at(ErrorCode::Parse, table.line, table.path,
             "missing required key 'leds' (\"stylus16\", \"reference4\" or \"none\") or [[tools.led]] tables");
   }
-  for (const Table& led : led_tables) {
+  for (const TomlTable& led : led_tables) {
     check_keys(led, {"position_mm", "normal"});
     p_leds.push_back(vec3(led, "position_mm"));
     const Eigen::Vector3d normal = vec3(led, "normal");
-    if (normal.norm() == 0.0) fail_value(need(led, "normal"), child(led.path, "normal"), "a non-zero direction");
+    if (normal.norm() == 0.0)
+      fail_value(need(led, "normal"), key_path_child(led.path, "normal"), "a non-zero direction");
     n_leds.push_back(normal);
   }
   if (preset) {
@@ -625,13 +556,13 @@ ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<
     Result<OpticalTool> optical = OpticalTool::create(id, p_leds, n_leds, half_angle_rad, tool.p_tip_in_tool);
     if (!optical) {
       const toml::node* where = led_tables.empty() ? leds_node : find(table, "led");
-      fail_at(optical.error().code, line_of(*where), child(table.path, led_tables.empty() ? "leds" : "led"),
+      fail_at(optical.error().code, toml_line(*where), key_path_child(table.path, led_tables.empty() ? "leds" : "led"),
               optical.error().message);
     }
     tool.optical = std::move(*optical);
   }
 
-  for (const Table& sensor : tables(table, "em_sensor")) {
+  for (const TomlTable& sensor : tables(table, "em_sensor")) {
     check_keys(sensor, {"name", "pose"});
     EmSensorSpec spec;
     spec.name = name(sensor);
@@ -649,7 +580,7 @@ ToolSpec SceneReader::read_tool(const Table& table, std::size_t index, std::set<
   return tool;
 }
 
-DistorterSpec SceneReader::read_distorter(const Table& table) const {
+DistorterSpec SceneReader::read_distorter(const TomlTable& table) const {
   DistorterSpec spec;
   spec.name = name(table);
   const std::string type = string(table, "type");
@@ -668,14 +599,14 @@ DistorterSpec SceneReader::read_distorter(const Table& table) const {
     if (find(table, "segments") != nullptr) rod.segments = static_cast<int>(integer(table, "segments", 1, 10'000));
     if (auto axis = optional_vec3(table, "axis")) {
       if (std::abs(axis->norm() - 1.0) > 1e-6) {
-        fail_value(need(table, "axis"), child(table.path, "axis"),
+        fail_value(need(table, "axis"), key_path_child(table.path, "axis"),
                    fmt::format("a unit vector (norm 1 within 1e-6; this one has norm {:.6g})", axis->norm()));
       }
       rod.axis = *axis;
     }
     spec.shape = rod;
   } else {
-    fail_type(need(table, "type"), child(table.path, "type"), "\"sphere\" or \"rod\"");
+    fail_type(need(table, "type"), key_path_child(table.path, "type"), "\"sphere\" or \"rod\"");
   }
   // The physics library's own domain checks, as a backstop for the ones above.
   EmEnvironment environment;
@@ -689,7 +620,7 @@ DistorterSpec SceneReader::read_distorter(const Table& table) const {
   return spec;
 }
 
-OccluderSpec SceneReader::read_occluder(const Table& table) const {
+OccluderSpec SceneReader::read_occluder(const TomlTable& table) const {
   OccluderSpec spec;
   spec.name = name(table);
   const std::string type = string(table, "type");
@@ -700,27 +631,27 @@ OccluderSpec SceneReader::read_occluder(const Table& table) const {
     check_keys(table, {"name", "type", "half_extents_mm", "start", "trajectory"});
     spec.shape = Box{Pose{}, vec3(table, "half_extents_mm", Domain::Positive)};
   } else {
-    fail_type(need(table, "type"), child(table.path, "type"), "\"capsule\" or \"box\"");
+    fail_type(need(table, "type"), key_path_child(table.path, "type"), "\"capsule\" or \"box\"");
   }
   const Pose start = pose(table, "start", FrameRule::Any);
   spec.T_world_occluder = trajectory(table, start, FrameRule::Any);
   return spec;
 }
 
-SceneEvent SceneReader::read_event(const Table& table, double duration_s) const {
+SceneEvent SceneReader::read_event(const TomlTable& table, double duration_s) const {
   check_keys(table, {"t_s", "what"});
   SceneEvent event;
   event.t_s = number(table, "t_s", Domain::NonNegative);
   if (event.t_s > duration_s) {
-    fail_value(need(table, "t_s"), child(table.path, "t_s"), fmt::format("<= duration_s = {}", duration_s));
+    fail_value(need(table, "t_s"), key_path_child(table.path, "t_s"), fmt::format("<= duration_s = {}", duration_s));
   }
   event.what = string(table, "what");
-  if (event.what.empty()) fail_value(need(table, "what"), child(table.path, "what"), "a non-empty string");
+  if (event.what.empty()) fail_value(need(table, "what"), key_path_child(table.path, "what"), "a non-empty string");
   return event;
 }
 
 Scene SceneReader::read(const toml::table& root) {
-  const Table top{&root, "", 0};
+  const TomlTable top{&root, "", 0};
   check_keys(top, {"name", "seed", "duration_s", "optical", "em", "tools", "distorters", "occluders", "events"});
   Scene scene;
   scene.name = string(top, "name");
@@ -733,29 +664,29 @@ Scene SceneReader::read(const toml::table& root) {
 
   std::set<std::string> tool_names;
   std::set<std::uint32_t> tool_ids;
-  const std::vector<Table> tool_tables = tables(top, "tools");
+  const std::vector<TomlTable> tool_tables = tables(top, "tools");
   for (std::size_t i = 0; i < tool_tables.size(); ++i) {
-    const Table& t = tool_tables[i];
+    const TomlTable& t = tool_tables[i];
     ToolSpec tool = read_tool(t, i, tool_ids);
     check_unique(tool_names, t, "tool");
     check_end(tool.T_world_tool, t, scene.duration_s);
     scene.tools.push_back(std::move(tool));
   }
   std::set<std::string> distorter_names;
-  for (const Table& t : tables(top, "distorters")) {
+  for (const TomlTable& t : tables(top, "distorters")) {
     DistorterSpec distorter = read_distorter(t);
     check_unique(distorter_names, t, "distorter");
     check_end(distorter.T_world_distorter, t, scene.duration_s);
     scene.distorters.push_back(std::move(distorter));
   }
   std::set<std::string> occluder_names;
-  for (const Table& t : tables(top, "occluders")) {
+  for (const TomlTable& t : tables(top, "occluders")) {
     OccluderSpec occluder = read_occluder(t);
     check_unique(occluder_names, t, "occluder");
     check_end(occluder.T_world_occluder, t, scene.duration_s);
     scene.occluders.push_back(std::move(occluder));
   }
-  for (const Table& t : tables(top, "events")) scene.events.push_back(read_event(t, scene.duration_s));
+  for (const TomlTable& t : tables(top, "events")) scene.events.push_back(read_event(t, scene.duration_s));
   return scene;
 }
 

@@ -1,5 +1,6 @@
 // EmBiasTracker: convergence to a known residual, settling, jumps and outliers, the bound's
 // growth in time and space, and the rigid model against a registration change.
+#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/em_bias.hpp"
 
 #include <gtest/gtest.h>
@@ -12,20 +13,8 @@
 namespace hybridtrack::fusion {
 namespace {
 
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-15) return Eigen::Quaterniond::Identity();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
-  return *Pose::from_quaternion(q.normalized(), p);
-}
-
-Eigen::Vector3d gaussian3(std::mt19937_64& rng, double sigma) {
-  std::normal_distribution<double> n(0.0, sigma);
-  return {n(rng), n(rng), n(rng)};
-}
+using testing::make_pose;
+using testing::gaussian3;
 
 constexpr double kSigmaOptical = 0.1;  // per axis (mm)
 constexpr double kSigmaEm = 0.3;
@@ -36,20 +25,20 @@ constexpr double kRate = 50.0;  // optical frames per second
 /// A static tool and an EM tracker whose pose is off by a constant residual: the optical
 /// pose is the EM pose shifted by `b` and rotated by `B` (R_opt = B R_em).
 struct ConstantResidual {
-  Pose T_true = make_pose(exp_so3(Eigen::Vector3d(0.2, -0.4, 0.1)), Eigen::Vector3d(20.0, 10.0, -280.0));
+  Pose T_true = make_pose(quaternion_exp(Eigen::Vector3d(0.2, -0.4, 0.1)), Eigen::Vector3d(20.0, 10.0, -280.0));
   Eigen::Vector3d b{1.2, -0.8, 0.5};
   Eigen::Vector3d B{0.004, -0.006, 0.008};  // rotation vector (rad)
 
   [[nodiscard]] Pose em_noise_free(const Eigen::Vector3d& residual) const {
-    return make_pose(exp_so3(-B) * T_true.rotation(), T_true.translation() - residual);
+    return make_pose(quaternion_exp(-B) * T_true.rotation(), T_true.translation() - residual);
   }
   /// One observation with noise; `shift` is added to the residual.
   BiasObservation observe(EmBiasTracker& tracker, double t, std::mt19937_64& rng,
                           const Eigen::Vector3d& shift = Eigen::Vector3d::Zero()) const {
     const Pose em = em_noise_free(b + shift);
     const Pose T_em =
-        make_pose(exp_so3(gaussian3(rng, kRotEm)) * em.rotation(), em.translation() + gaussian3(rng, kSigmaEm));
-    const Pose T_opt = make_pose(exp_so3(gaussian3(rng, kRotOptical)) * T_true.rotation(),
+        make_pose(quaternion_exp(gaussian3(rng, kRotEm)) * em.rotation(), em.translation() + gaussian3(rng, kSigmaEm));
+    const Pose T_opt = make_pose(quaternion_exp(gaussian3(rng, kRotOptical)) * T_true.rotation(),
                                  T_true.translation() + gaussian3(rng, kSigmaOptical));
     return tracker.observe(t, T_opt, T_em, kSigmaOptical, kSigmaEm);
   }
@@ -218,7 +207,7 @@ TEST(EmBiasTracker, ARigidRegistrationChangeIsCorrectedAwayFromWhereItWasObserve
   const Pose T_delta = make_pose(R, c + t - R * c);  // p -> R (p - c) + c + t
   const auto truth_at = [](double s) {
     return make_pose(
-        exp_so3(Eigen::Vector3d(0.3 * std::sin(0.5 * s), 0.2 * std::cos(0.4 * s), 0.1)),
+        quaternion_exp(Eigen::Vector3d(0.3 * std::sin(0.5 * s), 0.2 * std::cos(0.4 * s), 0.1)),
         Eigen::Vector3d(20.0 * std::sin(0.9 * s), 15.0 * std::sin(1.3 * s + 1.0), -260.0 + 10.0 * std::sin(0.7 * s)));
   };
   EmBiasTracker tracker;
@@ -228,8 +217,8 @@ TEST(EmBiasTracker, ARigidRegistrationChangeIsCorrectedAwayFromWhereItWasObserve
     const double s = t_of(k);
     const Pose T_true = truth_at(s);
     const Pose em = T_delta.inverse() * T_true;
-    em_last = make_pose(exp_so3(gaussian3(rng, kRotEm)) * em.rotation(), em.translation() + gaussian3(rng, kSigmaEm));
-    const Pose T_opt = make_pose(exp_so3(gaussian3(rng, kRotOptical)) * T_true.rotation(),
+    em_last = make_pose(quaternion_exp(gaussian3(rng, kRotEm)) * em.rotation(), em.translation() + gaussian3(rng, kSigmaEm));
+    const Pose T_opt = make_pose(quaternion_exp(gaussian3(rng, kRotOptical)) * T_true.rotation(),
                                  T_true.translation() + gaussian3(rng, kSigmaOptical));
     const BiasObservation obs = tracker.observe(s, T_opt, em_last, kSigmaOptical, kSigmaEm);
     ASSERT_FALSE(obs.jump) << s;

@@ -1,5 +1,6 @@
 // EmToolMeasurer: tool poses from known sensor layouts (fit and single sensor), statuses,
 // the noise formulas, and the shape detector's verdict on a displaced sensor.
+#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/em_tool.hpp"
 
 #include <gtest/gtest.h>
@@ -11,9 +12,7 @@
 namespace hybridtrack::fusion {
 namespace {
 
-Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
-  return *Pose::from_quaternion(q.normalized(), p);
-}
+using testing::make_pose;
 
 Eigen::Quaterniond axis_angle(double rad, const Eigen::Vector3d& axis) {
   return Eigen::Quaterniond(Eigen::AngleAxisd(rad, axis.normalized()));

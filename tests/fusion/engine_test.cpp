@@ -1,5 +1,6 @@
 // FusionEngine: frame assembly from samples, latencies, unknown and bad samples, set-up
 // errors, registration of EM readings and poses relative to a reference tool.
+#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 
 #include <gtest/gtest.h>
@@ -12,14 +13,12 @@
 namespace hybridtrack::fusion {
 namespace {
 
+using testing::make_pose;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr std::uint32_t kOpticalDevice = 0, kEmDevice = 1;
 constexpr double kOpticalLatency = 0.03, kEmLatency = 0.01;
-
-Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
-  return *Pose::from_quaternion(q.normalized(), p);
-}
 
 Eigen::Quaterniond axis_angle(double rad, const Eigen::Vector3d& axis) {
   return Eigen::Quaterniond(Eigen::AngleAxisd(rad, axis.normalized()));

@@ -1,5 +1,6 @@
 // PoseFilter: consistency against its own motion model (NEES, NIS), retrodiction of late
 // measurements, the lag limit, initialisation and extrapolation.
+#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/pose_filter.hpp"
 
 #include <gtest/gtest.h>
@@ -16,20 +17,8 @@
 namespace hybridtrack::fusion {
 namespace {
 
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-15) return Eigen::Quaterniond::Identity();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
-  return *Pose::from_quaternion(q.normalized(), p);
-}
-
-Eigen::Vector3d gaussian3(std::mt19937_64& rng, double sigma) {
-  std::normal_distribution<double> n(0.0, sigma);
-  return {n(rng), n(rng), n(rng)};
-}
+using testing::make_pose;
+using testing::gaussian3;
 
 /// The filter's own model, simulated exactly: per axis (x, dx/dt) driven by white
 /// second-derivative noise of spectral density q; the increment over dt is Gaussian with
@@ -48,7 +37,7 @@ struct Truth {
     p += dt * v + std::sqrt(q_p) * a * z1;
     v += std::sqrt(q_p) * (b * z1 + c * z2);
     const Eigen::Vector3d y1 = gaussian3(rng, 1.0), y2 = gaussian3(rng, 1.0);
-    q = (exp_so3(dt * w + std::sqrt(q_r) * a * y1) * q).normalized();
+    q = (quaternion_exp(dt * w + std::sqrt(q_r) * a * y1) * q).normalized();
     w += std::sqrt(q_r) * (b * y1 + c * y2);
   }
 };
@@ -59,13 +48,13 @@ Truth initial_truth(const PoseFilterOptions& o, std::mt19937_64& rng) {
   Truth x;
   x.p += gaussian3(rng, 20.0);
   x.v = gaussian3(rng, o.initial_velocity_sigma_mm_s);
-  x.q = exp_so3(gaussian3(rng, 1.0));
+  x.q = quaternion_exp(gaussian3(rng, 1.0));
   x.w = gaussian3(rng, o.initial_angular_velocity_sigma_rad_s);
   return x;
 }
 
 Pose measure(const Truth& x, double sigma_mm, double sigma_rad, std::mt19937_64& rng) {
-  return make_pose(exp_so3(gaussian3(rng, sigma_rad)) * x.q, x.p + gaussian3(rng, sigma_mm));
+  return make_pose(quaternion_exp(gaussian3(rng, sigma_rad)) * x.q, x.p + gaussian3(rng, sigma_mm));
 }
 
 double position_nees(const PoseFilter& f, const Truth& x) {
@@ -168,10 +157,10 @@ TEST(PoseFilter, AFilterWithTooLittleProcessNoiseIsInconsistent) {
 struct ConstantVelocity {
   Eigen::Vector3d p0{10.0, -20.0, -250.0};
   Eigen::Vector3d v{60.0, -25.0, 15.0};  // mm/s
-  Eigen::Quaterniond q0 = exp_so3(Eigen::Vector3d(0.3, -0.2, 0.1));
+  Eigen::Quaterniond q0 = quaternion_exp(Eigen::Vector3d(0.3, -0.2, 0.1));
   Eigen::Vector3d w{0.2, 0.1, -0.3};  // rad/s
 
-  [[nodiscard]] Pose at(double t) const { return make_pose(exp_so3(t * w) * q0, p0 + t * v); }
+  [[nodiscard]] Pose at(double t) const { return make_pose(quaternion_exp(t * w) * q0, p0 + t * v); }
 };
 
 TEST(PoseFilter, ARetrodictedMeasurementGivesTheInOrderEstimate) {
@@ -193,13 +182,13 @@ TEST(PoseFilter, ARetrodictedMeasurementGivesTheInOrderEstimate) {
   for (int k = 0; k <= 300; ++k) {
     const double t = k * kDt;
     arrival.push_back({t,
-                       make_pose(exp_so3(gaussian3(rng, 0.004)) * truth.at(t).rotation(),
+                       make_pose(quaternion_exp(gaussian3(rng, 0.004)) * truth.at(t).rotation(),
                                  truth.at(t).translation() + gaussian3(rng, 0.5)),
                        0.5, 0.004});
     if (k >= 10 && k % 5 == 0) {
       const double t_opt = t - 0.03;
       arrival.push_back({t_opt,
-                         make_pose(exp_so3(gaussian3(rng, 0.002)) * truth.at(t_opt).rotation(),
+                         make_pose(quaternion_exp(gaussian3(rng, 0.002)) * truth.at(t_opt).rotation(),
                                    truth.at(t_opt).translation() + gaussian3(rng, 0.1)),
                          0.1, 0.002});
     }
@@ -255,14 +244,14 @@ TEST(PoseFilter, ALateMeasurementsInnovationIncludesTheProcessNoiseOfTheLag) {
   const double now = 100 * kDt, lag = 0.06;
   ASSERT_EQ(f.state().t_s, now);
   const Pose then = truth.at(now - lag);
-  const Pose late = make_pose(exp_so3(Eigen::Vector3d(0.002, -0.001, 0.0015)) * then.rotation(),
+  const Pose late = make_pose(quaternion_exp(Eigen::Vector3d(0.002, -0.001, 0.0015)) * then.rotation(),
                               then.translation() + Eigen::Vector3d(0.4, -0.2, 0.3));
   const PoseFilterState s = f.state();
   const Eigen::Vector2d h(1.0, -lag);
   const double lag3 = lag * lag * lag / 3.0;
   const Eigen::Vector3d y_p = late.translation() - (s.p_mm - lag * s.v_mm_s);
   const Eigen::Vector3d y_r =
-      make_pose(late.rotation() * (exp_so3(-lag * s.w_rad_s) * s.q).conjugate(), Eigen::Vector3d::Zero())
+      make_pose(late.rotation() * (quaternion_exp(-lag * s.w_rad_s) * s.q).conjugate(), Eigen::Vector3d::Zero())
           .rotation_vector();
   const double s_p = h.dot(s.P_position * h) + 0.1 * 0.1 + o.accel_psd_mm2_s3 * lag3;
   const double s_r = h.dot(s.P_rotation * h) + 0.002 * 0.002 + o.angular_accel_psd_rad2_s3 * lag3;
@@ -348,7 +337,7 @@ TEST(PoseFilter, PredictAndPoseAtExtrapolateWithTheVelocity) {
   const PoseFilterState s = f.state();
   const Pose ahead = f.pose_at(now + 0.4);
   EXPECT_LT((ahead.translation() - (s.p_mm + 0.4 * s.v_mm_s)).norm(), 1e-9);
-  EXPECT_LT(rotation_distance_rad(ahead, make_pose(exp_so3(0.4 * s.w_rad_s) * s.q, s.p_mm)), 1e-9);
+  EXPECT_LT(rotation_distance_rad(ahead, make_pose(quaternion_exp(0.4 * s.w_rad_s) * s.q, s.p_mm)), 1e-9);
   EXPECT_EQ(f.state().t_s, now);
   EXPECT_EQ(f.state().p_mm, s.p_mm);
   // ... and near the truth there (within 24 mm of motion).

@@ -1,6 +1,7 @@
 // ToolEstimator in both modes: the arbitration baseline's basic cases; in fused mode
 // occlusion bridging with the online bias, hand-over continuity, staleness, distortion and
 // the refusal of uncorrected EM without a bias.
+#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/tool_estimator.hpp"
 
 #include <gtest/gtest.h>
@@ -16,27 +17,15 @@
 namespace hybridtrack::fusion {
 namespace {
 
+using testing::make_pose;
+using testing::gaussian3;
+
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  const double angle = r.norm();
-  if (angle < 1e-15) return Eigen::Quaterniond::Identity();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, r / angle));
-}
-
-Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
-  return *Pose::from_quaternion(q.normalized(), p);
-}
-
-Eigen::Vector3d gaussian3(std::mt19937_64& rng, double sigma) {
-  std::normal_distribution<double> n(0.0, sigma);
-  return {n(rng), n(rng), n(rng)};
-}
 
 /// A slowly moving tool (under 8 mm/s, a few deg/s).
 Pose truth_at(double t) {
   return make_pose(
-      exp_so3(Eigen::Vector3d(0.2 * std::sin(0.2 * t), 0.1 * std::cos(0.3 * t), 0.3 + 0.05 * t)),
+      quaternion_exp(Eigen::Vector3d(0.2 * std::sin(0.2 * t), 0.1 * std::cos(0.3 * t), 0.3 + 0.05 * t)),
       Eigen::Vector3d(15.0 * std::sin(0.4 * t), 10.0 * std::sin(0.3 * t + 0.5), -280.0 + 5.0 * std::sin(0.5 * t)));
 }
 
@@ -57,7 +46,7 @@ EmToolMeasurement em_measurement(double t, const Eigen::Vector3d& bias, Tracking
   m.t_s = t;
   m.status = status;
   m.T_ref_tool =
-      make_pose(exp_so3(gaussian3(rng, kEmSigmaRad)) * T.rotation(), T.translation() + bias + gaussian3(rng, sigma_mm));
+      make_pose(quaternion_exp(gaussian3(rng, kEmSigmaRad)) * T.rotation(), T.translation() + bias + gaussian3(rng, sigma_mm));
   m.sigma_mm = sigma_mm;
   m.sigma_rad = kEmSigmaRad;
   m.sensors = 3;
@@ -98,7 +87,7 @@ void run(ToolEstimator& est, int from, int to, const Script& script, std::mt1993
     if (visible) {
       const Pose T = truth_at(t);
       est.on_optical(t,
-                     make_pose(exp_so3(gaussian3(rng, 0.001)) * T.rotation(),
+                     make_pose(quaternion_exp(gaussian3(rng, 0.001)) * T.rotation(),
                                T.translation() + gaussian3(rng, script.optical_sigma_mm)),
                      TrackingStatus::Ok, script.optical_sigma_mm);
     } else {
