@@ -7,6 +7,17 @@
 #include <utility>
 
 namespace hybridtrack::fusion {
+namespace {
+
+/// The residual the locally rigid model (b at the anchor a, rotation B = exp(b_r)) predicts
+/// at EM position p: b + (B - I)(p - a) (mm).
+Eigen::Vector3d locally_rigid_residual(const Eigen::Vector3d& b_p, const Eigen::Vector3d& b_r,
+                                       const Eigen::Vector3d& anchor, const Eigen::Vector3d& p) {
+  return b_p + (quaternion_exp(b_r) * (p - anchor) - (p - anchor));
+}
+
+}  // namespace
+
 Result<void> validate(const EmBiasOptions& o) {
   for (const auto& [v, name] :
        {std::pair{o.time_constant_s, "time_constant_s"}, std::pair{o.bound_sigmas, "bound_sigmas"},
@@ -93,13 +104,10 @@ BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const 
 }
 
 void EmBiasTracker::measure_slope(double t_s, const Eigen::Vector3d& p) {
-  const auto predict = [&](const Eigen::Vector3d& b_p, const Eigen::Vector3d& b_r, const Eigen::Vector3d& anchor) {
-    return Eigen::Vector3d(b_p + (quaternion_exp(b_r) * (p - anchor) - (p - anchor)));
-  };
   if (ref_valid_ && t_s - ref_t_s_ <= options_.gradient_window_s) {
     const double moved = (p - ref_p_mm_).norm();
     if (moved < options_.gradient_baseline_mm) return;
-    const double s = (predict(b_p_, b_r_, anchor_mm_) - predict(ref_b_p_, ref_b_r_, ref_anchor_mm_)).norm() / moved;
+    const double s = (locally_rigid_residual(b_p_, b_r_, anchor_mm_, p) - locally_rigid_residual(ref_b_p_, ref_b_r_, ref_anchor_mm_, p)).norm() / moved;
     slope_ = std::isnan(slope_) || s > slope_ ? s : slope_ + 0.5 * (s - slope_);
   }
   ref_valid_ = true;
@@ -111,7 +119,7 @@ void EmBiasTracker::measure_slope(double t_s, const Eigen::Vector3d& p) {
 }
 
 Eigen::Vector3d EmBiasTracker::predicted_residual(const Eigen::Vector3d& p_em_mm) const {
-  return b_p_ + (quaternion_exp(b_r_) * (p_em_mm - anchor_mm_) - (p_em_mm - anchor_mm_));
+  return locally_rigid_residual(b_p_, b_r_, anchor_mm_, p_em_mm);
 }
 
 Pose EmBiasTracker::apply(const Pose& T_em) const {
