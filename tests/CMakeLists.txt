@@ -120,6 +120,9 @@ hybridtrack_test(devices_test
     devices/capture_decoder_test.cpp
     devices/transport_test.cpp
     devices/tracker_test.cpp
+    devices/emulator_test.cpp
+    devices/tracker_runner_test.cpp
+    devices/replay_tracker_test.cpp
     support/allocation_probe.cpp
   DEPS
     hybridtrack::devices)

@@ -18,11 +18,15 @@ hybridtrack_module(devices
     line_channel.cpp
     transport.cpp
     tracker.cpp
+    tracker_runner.cpp
+    replay_tracker.cpp
     serial_transport.cpp
     pty_pair.cpp
     tcp_transport.cpp
     tcp_listener.cpp
+    emulator.cpp
   DEPS
     hybridtrack::core
-    hybridtrack::io)
+    hybridtrack::io
+    spdlog::spdlog)
 target_link_libraries(hybridtrack_devices PRIVATE util)

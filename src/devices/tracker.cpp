@@ -117,10 +117,12 @@ Result<void> Tracker::read(std::vector<Sample>& out, std::chrono::milliseconds t
   for (Sample& s : out) {
     s.device_id = options_.device_id;
     s.source = options_.source;
-    s.time.host_s = host_s;
-    if (s.time.device_s == 0.0) s.time.device_s = host_s;
+    if (!states_host_time()) {
+      s.time.host_s = host_s;
+      if (s.time.device_s == 0.0) s.time.device_s = host_s;
+    }
     const bool finite = s.pose.translation().allFinite() && s.pose.rotation().coeffs().allFinite() &&
-                        std::isfinite(s.time.device_s) && !std::isnan(s.error_mm);
+                        std::isfinite(s.time.device_s) && std::isfinite(s.time.host_s) && !std::isnan(s.error_mm);
     if (!finite) s.status = TrackingStatus::Invalid;
   }
   return {};

@@ -122,4 +122,20 @@ Result<void> Transport::do_send_break(std::chrono::milliseconds /*duration*/) {
   return {};
 }
 
+TransportFactory serial_port(std::string path, int baud) {
+  return [path = std::move(path), baud]() -> Result<std::unique_ptr<Transport>> {
+    auto port = SerialTransport::open(path, baud);
+    if (!port) return std::unexpected(port.error());
+    return std::unique_ptr<Transport>(std::move(*port));
+  };
+}
+
+TransportFactory tcp_endpoint(std::string host, std::uint16_t port, std::chrono::milliseconds timeout) {
+  return [host = std::move(host), port, timeout]() -> Result<std::unique_ptr<Transport>> {
+    auto link = TcpTransport::connect(host, port, timeout);
+    if (!link) return std::unexpected(link.error());
+    return std::unique_ptr<Transport>(std::move(*link));
+  };
+}
+
 }  // namespace hybridtrack::devices

@@ -13,7 +13,8 @@
 /// While tracking, `read` hands out one frame of samples per call:
 ///  - the driver's samples are checked: a sample with a non-finite time, pose, or error is
 ///    made `Invalid`; each gets the tracker's device id, its source and the host time of the
-///    read (the clock is injectable), and the device time when the driver gives none;
+///    read (the clock is injectable; see `states_host_time`), and the device time when the
+///    driver gives none;
 ///  - no frame within the timeout: one `Missing` sample per sensor (nothing stale is
 ///    repeated); after `fault_after_silent_reads` such reads in a row the tracker is Faulted;
 ///  - a failing read: the tracker is Faulted and the frame is one `Invalid` sample per sensor.
@@ -73,6 +74,9 @@ class Tracker {
   [[nodiscard]] const TrackerOptions& options() const noexcept { return options_; }
   /// The error that made the tracker Faulted (kept until `open` succeeds).
   [[nodiscard]] const std::optional<Error>& fault() const noexcept { return fault_; }
+  /// The sensor ids of a frame, in frame order (FOB: FBB addresses; NDI: port handles in tool
+  /// order); known once Configured (may be empty before).
+  [[nodiscard]] virtual std::span<const std::uint32_t> sensor_ids() const = 0;
 
  protected:
   explicit Tracker(TrackerOptions options);
@@ -84,10 +88,13 @@ class Tracker {
   virtual void do_close() = 0;
   /// Reads one frame into `out` (empty on entry): true with the frame, false when none came
   /// within `timeout`, an error when the device or link failed. `Sample::time.device_s` may
-  /// be left 0 (the host time is used).
+  /// be left 0 (the host time is used). True with `out` left empty: the device is fine but
+  /// had no frame due yet (a simulated device at a slow speed); nothing is reported.
   virtual Result<bool> do_read(std::vector<Sample>& out, std::chrono::milliseconds timeout) = 0;
-  /// The sensor ids of a frame (for the `Missing` and `Invalid` frames the base makes).
-  [[nodiscard]] virtual std::span<const std::uint32_t> sensor_ids() const = 0;
+  /// True for a driver whose samples carry their own times (a simulated or replayed device,
+  /// whose host times are part of its data): `do_read` sets `time.host_s` and `device_s` and
+  /// the base keeps both. False (default): the base stamps the host time of the read.
+  [[nodiscard]] virtual bool states_host_time() const noexcept { return false; }
 
  private:
   Result<void> refuse(std::string_view request, std::string_view allowed) const;

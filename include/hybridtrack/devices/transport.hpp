@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
@@ -246,5 +247,16 @@ class TcpListener {
   int fd_ = -1;
   std::uint16_t port_ = 0;
 };
+
+/// How a driver (re)opens its link: called by every connect, so a driver can reconnect
+/// after a fault or an unplugged cable.
+using TransportFactory = std::function<Result<std::unique_ptr<Transport>>()>;
+
+/// Opens the serial port `path` at `baud` (`SerialTransport::open`).
+[[nodiscard]] TransportFactory serial_port(std::string path, int baud);
+
+/// Connects to `host`:`port` within `timeout` (`TcpTransport::connect`).
+[[nodiscard]] TransportFactory tcp_endpoint(std::string host, std::uint16_t port,
+                                            std::chrono::milliseconds timeout = std::chrono::milliseconds(3000));
 
 }  // namespace hybridtrack::devices
