@@ -111,6 +111,14 @@ hybridtrack_test(igtl_test
   SOURCES igtl/wire_test.cpp igtl/server_test.cpp igtl/server_fault_test.cpp support/allocation_probe.cpp
   DEPS hybridtrack::igtl hybridtrack::openigtlink)
 
+hybridtrack_test(fob_driver_test
+  SOURCES
+    devices/fob_emulator_test.cpp
+    devices/fob_tracker_test.cpp
+    support/allocation_probe.cpp
+  DEPS
+    hybridtrack::devices)
+
 hybridtrack_test(devices_test
   SOURCES
     devices/capture_log_test.cpp

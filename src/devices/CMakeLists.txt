@@ -25,6 +25,8 @@ hybridtrack_module(devices
     tcp_transport.cpp
     tcp_listener.cpp
     emulator.cpp
+    fob_tracker.cpp
+    fob_emulator.cpp
   DEPS
     hybridtrack::core
     hybridtrack::io

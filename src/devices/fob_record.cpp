@@ -236,13 +236,13 @@ Result<Eigen::Quaterniond> fob_orientation(const FobMeasurement& m) {
   if (fob_has_angles(m.format)) {
     return Eigen::Quaterniond(fob_rotation_from_angles(m.angles_deg)).normalized();
   }
-  const auto context = fmt::format("FOB {} record", to_string(m.format));
+  const auto context = [&m] { return fmt::format("FOB {} record", to_string(m.format)); };  // errors only: no heap per record
   if (fob_has_matrix(m.format)) {
     const Eigen::Matrix3d R_device_sensor = m.R_sensor_device.transpose();
     // The checks (finite, orthonormal within the tolerance, no reflection) ...
     const auto checked =
         Pose::from_rotation(R_device_sensor, Eigen::Vector3d::Zero(), kFobMatrixOrthonormalityTolerance);
-    if (!checked) return std::unexpected(checked.error().with_context(context));
+    if (!checked) return std::unexpected(checked.error().with_context(context()));
     // ... then the nearest rotation (polar decomposition).
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R_device_sensor, Eigen::ComputeFullU | Eigen::ComputeFullV);
     const Eigen::Matrix3d nearest = svd.matrixU() * svd.matrixV().transpose();
@@ -250,10 +250,10 @@ Result<Eigen::Quaterniond> fob_orientation(const FobMeasurement& m) {
   }
   if (fob_has_quaternion(m.format)) {
     const auto checked = Pose::from_quaternion(m.q_device_sensor, Eigen::Vector3d::Zero(), kFobQuaternionNormTolerance);
-    if (!checked) return std::unexpected(checked.error().with_context(context));
+    if (!checked) return std::unexpected(checked.error().with_context(context()));
     return checked->rotation();
   }
-  return fail(ErrorCode::InvalidArgument, context + " carries no orientation");
+  return fail(ErrorCode::InvalidArgument, context() + " carries no orientation");
 }
 
 Result<Pose> fob_pose(const FobMeasurement& m) {
