@@ -119,6 +119,14 @@ hybridtrack_test(fob_driver_test
   DEPS
     hybridtrack::devices)
 
+hybridtrack_test(ndi_driver_test
+  SOURCES
+    devices/ndi_emulator_test.cpp
+    devices/ndi_tracker_test.cpp
+    support/allocation_probe.cpp
+  DEPS
+    hybridtrack::devices)
+
 hybridtrack_test(devices_test
   SOURCES
     devices/capture_log_test.cpp

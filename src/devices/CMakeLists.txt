@@ -27,6 +27,8 @@ hybridtrack_module(devices
     emulator.cpp
     fob_tracker.cpp
     fob_emulator.cpp
+    ndi_tracker.cpp
+    ndi_emulator.cpp
   DEPS
     hybridtrack::core
     hybridtrack::io
