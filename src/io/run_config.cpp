@@ -163,6 +163,18 @@ class RunConfigReader {
     fail_value(*node, path, choices.size() == 2 ? list : fmt::format("one of {}", list));
   }
 
+  /// The integer `key` when present; it must lie in [lo, hi].
+  std::optional<std::int64_t> optional_integer(const TomlTable& table, std::string_view key, std::int64_t lo,
+                                               std::int64_t hi) const {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return std::nullopt;
+    const std::string path = key_path_child(table.path, key);
+    const auto* i = node->as_integer();
+    if (i == nullptr) fail_type(*node, path, "an integer");
+    if (i->get() < lo || i->get() > hi) fail_value(*node, path, fmt::format("from {} to {}", lo, hi));
+    return i->get();
+  }
+
   void read_bool(const TomlTable& table, std::string_view key, bool& out) const {
     const toml::node* node = find(table, key);
     if (node == nullptr) return;
@@ -211,8 +223,65 @@ void RunConfigReader::read_devices(const TomlTable& table, RunConfig& config) co
 }
 
 void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) const {
-  check_keys(table, {"latency_s"});
+  check_keys(table, {"driver", "latency_s", "port", "tcp", "baud", "error_mm", "birds", "format", "scale_in",
+                     "hemisphere", "acquisition", "tool_files", "reply", "file"});
+  read_choice(table, "driver", {"sim", "fob", "ndi", "replay"}, config.driver);
   config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
+  config.error_mm = optional_number(table, "error_mm", Domain::Positive);
+  read_string(table, "port", true, config.port);
+  read_string(table, "tcp", true, config.tcp);
+  read_string(table, "file", true, config.file);
+  if (const std::optional<std::int64_t> baud = optional_integer(table, "baud", 50, 4'000'000)) {
+    config.baud = static_cast<int>(*baud);
+  }
+  if (const std::optional<std::int64_t> birds = optional_integer(table, "birds", 1, 14)) {
+    config.birds = static_cast<std::size_t>(*birds);
+  }
+  if (const toml::node* node = find(table, "scale_in")) {
+    const std::int64_t scale = *optional_integer(table, "scale_in", 36, 72);
+    if (scale != 36 && scale != 72) fail_value(*node, key_path_child(table.path, "scale_in"), "36 or 72");
+    config.scale_in = static_cast<int>(scale);
+  }
+  read_choice(table, "format", {"position/angles", "position/matrix", "position/quaternion"}, config.format);
+  read_choice(table, "hemisphere", {"forward", "aft", "upper", "lower", "left", "right"}, config.hemisphere);
+  read_choice(table, "acquisition", {"stream", "point"}, config.acquisition);
+  read_choice(table, "reply", {"bx", "tx"}, config.reply);
+  if (const toml::node* node = find(table, "tool_files")) {
+    const std::string path = key_path_child(table.path, "tool_files");
+    const toml::array* array = node->as_array();
+    if (array == nullptr) fail_type(*node, path, "an array of file paths");
+    config.tool_files.clear();
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      config.tool_files.push_back(non_empty_string((*array)[i], key_path_element(path, i)));
+    }
+  }
+
+  // Each key belongs to a driver; a required one must be there.
+  const auto only_for = [&](std::string_view key, std::initializer_list<std::string_view> drivers) {
+    const toml::node* node = find(table, key);
+    if (node == nullptr) return;
+    for (const std::string_view d : drivers) {
+      if (config.driver == d) return;
+    }
+    std::string list;
+    for (const std::string_view d : drivers) list += (list.empty() ? "" : " or ") + std::string(d);
+    fail_at(ErrorCode::InvalidArgument, toml_line(*node), key_path_child(table.path, key),
+            fmt::format("only for driver {}, but driver is \"{}\"", list, config.driver));
+  };
+  only_for("port", {"fob", "ndi"});
+  only_for("baud", {"fob", "ndi"});
+  only_for("error_mm", {"fob", "ndi"});
+  only_for("tcp", {"ndi"});
+  for (const std::string_view key : {"birds", "format", "scale_in", "hemisphere", "acquisition"}) only_for(key, {"fob"});
+  only_for("tool_files", {"ndi"});
+  only_for("reply", {"ndi"});
+  only_for("file", {"replay"});
+  const auto missing = [&](std::string_view what) {
+    fail_at(ErrorCode::InvalidArgument, table.line, table.path, fmt::format("driver \"{}\" needs {}", config.driver, what));
+  };
+  if (config.driver == "fob" && config.port.empty()) missing("port (the serial port)");
+  if (config.driver == "ndi" && config.port.empty() == config.tcp.empty()) missing("either port (serial) or tcp (\"host:port\")");
+  if (config.driver == "replay" && config.file.empty()) missing("file (a recording)");
 }
 
 void RunConfigReader::read_fusion(const TomlTable& table, FusionConfig& config) const {

@@ -256,7 +256,7 @@ TEST(RunConfigErrors, UnknownDeviceNamesKeyAndLine) {
 
 TEST(RunConfigErrors, UnknownKeyInDeviceTableNamesKeyAndLine) {
   const std::string message = error_of("[devices.em]\nlatency_s = 0.01\nlatency_ms = 10\n", ErrorCode::Parse);
-  EXPECT_THAT(message, HasSubstr("line 3: devices.em.latency_ms: unknown key (allowed here: latency_s)"));
+  EXPECT_THAT(message, HasSubstr("line 3: devices.em.latency_ms: unknown key (allowed here: driver, latency_s, port"));
 }
 
 TEST(RunConfigErrors, UnknownKeyInEachTableIsAnError) {
@@ -429,6 +429,74 @@ TEST(RunConfigFile, ShippedExampleGivesTheDefaults) {
   const Result<RunConfig> config = read_run_config(path);
   ASSERT_TRUE(config) << config.error().message;
   expect_defaults(*config);
+}
+
+}  // namespace
+}  // namespace hybridtrack::io
+
+namespace hybridtrack::io {
+namespace {
+
+TEST(RunConfigDevices, ReadsHardwareDriversAndTheirSettings) {
+  auto c = parse_run_config(R"(
+[devices.em]
+driver = "fob"
+port = "/dev/ttyUSB0"
+baud = 115200
+birds = 3
+format = "position/matrix"
+scale_in = 72
+hemisphere = "upper"
+acquisition = "point"
+error_mm = 1.8
+[devices.optical]
+driver = "ndi"
+tcp = "10.0.0.5:8765"
+tool_files = ["a.rom", "b.rom"]
+reply = "tx"
+latency_s = 0.02
+)",
+                            "hw.toml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->em.driver, "fob");
+  EXPECT_EQ(c->em.port, "/dev/ttyUSB0");
+  EXPECT_EQ(c->em.baud, 115200);
+  EXPECT_EQ(c->em.birds, 3u);
+  EXPECT_EQ(c->em.format, "position/matrix");
+  EXPECT_EQ(c->em.scale_in, 72);
+  EXPECT_EQ(c->em.hemisphere, "upper");
+  EXPECT_EQ(c->em.acquisition, "point");
+  EXPECT_EQ(c->em.error_mm, 1.8);
+  EXPECT_EQ(c->optical.driver, "ndi");
+  EXPECT_EQ(c->optical.tcp, "10.0.0.5:8765");
+  EXPECT_EQ(c->optical.tool_files, (std::vector<std::string>{"a.rom", "b.rom"}));
+  EXPECT_EQ(c->optical.reply, "tx");
+  EXPECT_EQ(c->optical.latency_s, 0.02);
+
+  auto d = parse_run_config("", "empty.toml");
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->em.driver, "sim");
+  EXPECT_EQ(d->optical.driver, "sim");
+}
+
+TEST(RunConfigDevices, RefusesInconsistentDeviceSectionsNamingTheKey) {
+  const auto error_of = [](const char* text) {
+    auto c = parse_run_config(text, "hw.toml");
+    return c ? std::string("(parsed)") : c.error().message;
+  };
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"fob\"\n"), ::testing::HasSubstr("devices.em: driver \"fob\" needs port"));
+  EXPECT_THAT(error_of("[devices.optical]\ndriver = \"ndi\"\nport = \"/dev/a\"\ntcp = \"h:1\"\n"),
+              ::testing::HasSubstr("needs either port (serial) or tcp"));
+  EXPECT_THAT(error_of("[devices.em]\nport = \"/dev/a\"\n"),
+              ::testing::HasSubstr("line 2: devices.em.port: only for driver fob or ndi, but driver is \"sim\""));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"ndi\"\nport = \"/dev/a\"\nbirds = 2\n"),
+              ::testing::HasSubstr("devices.em.birds: only for driver fob"));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"fob\"\nport = \"/dev/a\"\nscale_in = 48\n"),
+              ::testing::HasSubstr("devices.em.scale_in: must be 36 or 72, got 48"));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"fob\"\nport = \"/dev/a\"\nbirds = 15\n"),
+              ::testing::HasSubstr("devices.em.birds: must be from 1 to 14, got 15"));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"serial\"\n"), ::testing::HasSubstr("devices.em.driver: must be one of"));
+  EXPECT_THAT(error_of("[devices.optical]\ndriver = \"replay\"\n"), ::testing::HasSubstr("needs file"));
 }
 
 }  // namespace

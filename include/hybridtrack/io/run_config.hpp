@@ -37,11 +37,33 @@ struct CalibrationConfig {
   std::string cache_dir;
 };
 
-/// [devices.optical] and [devices.em]: how each device's samples are put on one clock.
+/// [devices.optical] and [devices.em]: which device it is and how its samples are put on one
+/// clock. The device's sensors, in the order it reports them (FOB: FBB addresses; NDI: ROM
+/// tools in `tool_files` order, then wired ports), are the scenario's sensors of that kind in
+/// scenario order (EM sensor k; the k-th tool with LEDs), which is how `hybridtrack emulate`
+/// serves them.
 struct DeviceConfig {
+  /// "sim": the scenario's simulated device; "fob": an Ascension Flock of Birds; "ndi": an NDI
+  /// Polaris, Aurora or Vega; "replay": the device's samples in a session recording.
+  std::string driver = "sim";
   /// Host receive time minus measurement time (s, >= 0); unset: the device's own figure
-  /// (the simulator's) or, for EM with `calibrate_latency`, estimated.
+  /// (the simulator's; 0 for hardware) or, for EM with `calibrate_latency`, estimated.
   std::optional<double> latency_s;
+  std::string port;              ///< fob, ndi: serial port ("/dev/ttyUSB0")
+  std::string tcp;               ///< ndi: "host:port" of a TCP device (Vega), instead of `port`
+  std::optional<int> baud;       ///< fob: the bird's DIP-switch rate (115200); ndi: the rate COMM switches to (115200)
+  std::optional<double> error_mm;  ///< RMS error stated for the device's poses (mm, > 0); unset: the driver's figure
+  // Flock of Birds
+  std::size_t birds = 1;                        ///< 1: a standalone bird; more: group mode, FBB addresses 1..N
+  std::string format = "position/quaternion";   ///< "position/angles", "position/matrix" or "position/quaternion"
+  int scale_in = 36;                            ///< position full scale (in): 36 or 72
+  std::string hemisphere = "forward";           ///< forward, aft, upper, lower, left, right
+  std::string acquisition = "stream";           ///< "stream" or "point"
+  // NDI
+  std::vector<std::string> tool_files;  ///< tool definition (ROM) files loaded with PVWR (Polaris passive tools)
+  std::string reply = "bx";             ///< tracking reply: "bx" (binary) or "tx" (text)
+  // Replay
+  std::string file;  ///< replay: the recording (`hybridtrack run --record`)
 };
 
 /// [fusion]: the per-tool estimator (fields as `fusion::FusionOptions`).
