@@ -4,6 +4,7 @@ add_executable(hybridtrack
   cmd_correct.cpp
   cmd_decode.cpp
   cmd_detect.cpp
+  cmd_emulate.cpp
   cmd_detect_recording.cpp
   detect_report.cpp
   cmd_evaluate.cpp
@@ -15,6 +16,7 @@ add_executable(hybridtrack
   cmd_simulate.cpp
   json_output.cpp
   main.cpp
+  run_devices.cpp
   run_setup.cpp
   session_feed.cpp
   session_outputs.cpp

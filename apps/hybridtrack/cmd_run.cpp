@@ -1,10 +1,14 @@
 // `hybridtrack run`: the main job, the hybrid tracker running live. With no configuration it
 // runs the embedded default: the simulated `or-case` operating room, its start-up
 // calibration (fitted once and then read from the cache), fused tracking of every tool, and
-// a live terminal view. Threads: the simulated devices (one thread, paced in real time or
-// `--speed` times faster) push samples into the pipeline's bounded queue; the fusion thread
-// owns the engine; the main thread draws the view and watches for Ctrl-C; a writer thread
-// writes `--poses-csv`. Exits after `--duration` (or the scenario's end) or on Ctrl-C.
+// a live terminal view. The [devices] sections may name hardware instead (a Flock of Birds,
+// an NDI tracker, real or emulated) or a recording.
+// Threads: each device is a `devices::Tracker` read by its own `TrackerRunner` thread (paced
+// in real time, or `--speed` times faster for simulated and replayed devices), pushing samples
+// into the pipeline's bounded queue; with `--speed 0` both simulated devices are one
+// deterministic stream instead, as fast as possible. The fusion thread owns the engine; the
+// main thread draws the view and watches for Ctrl-C; a writer thread writes `--poses-csv`.
+// Exits after `--duration` (or the scenario's or recording's end; with hardware: on Ctrl-C).
 #include <fmt/core.h>
 #include <unistd.h>
 
@@ -19,12 +23,14 @@
 
 #include "commands.hpp"
 #include "hybridtrack/core/statistics.hpp"
+#include "hybridtrack/devices/tracker_runner.hpp"
 #include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/io/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "json_output.hpp"
+#include "run_devices.hpp"
 #include "run_setup.hpp"
 #include "session_feed.hpp"
 #include "session_outputs.hpp"
@@ -45,6 +51,7 @@ struct RunArgs {
   std::optional<std::string> record;
   std::optional<std::uint16_t> igtl_port;
   bool no_server = false;
+  std::optional<double> scene_epoch_s;
 };
 
 /// A served pose with the truth beside it, for the view, the summary and the CSV.
@@ -95,8 +102,18 @@ int run_live(const RunArgs& a) {
   if (a.record) config.output.record = *a.record;
   if (a.igtl_port) config.server.port = *a.igtl_port;
   if (a.no_server) config.server.enabled = false;
+  const bool any_hardware = config.optical.driver == "fob" || config.optical.driver == "ndi" ||
+                            config.em.driver == "fob" || config.em.driver == "ndi";
+  if (any_hardware && config.simulation.speed != 1.0) {
+    fmt::print(stderr, "error: simulation.speed (--speed): must be 1 with hardware devices, got {}\n",
+               config.simulation.speed);
+    return kExitUsage;
+  }
   if (auto mode = fusion::parse_fusion_mode(config.fusion.mode); mode) {
-    fmt::print("hybridtrack run: {} (simulated), {} fusion\n", config.simulation.scenario, fusion::to_string(*mode));
+    const bool simulated = config.optical.driver == "sim" && config.em.driver == "sim";
+    fmt::print("hybridtrack run: {} ({}), {} fusion\n", config.simulation.scenario,
+               simulated ? "simulated" : fmt::format("optical {}, EM {}", config.optical.driver, config.em.driver),
+               fusion::to_string(*mode));
   }
 
   // 2. The world, its calibration and the engine.
@@ -104,13 +121,42 @@ int run_live(const RunArgs& a) {
   if (!prepared) return prepared.error();
   RunSetup& setup = *prepared;
   config = setup.config;
-  const double duration = setup.duration_s;
+  double duration = setup.duration_s;
   const fusion::EngineOptions& options = setup.options;
   auto engine = fusion::FusionEngine::create(setup.session.tools, setup.calibration.calibration, options);
   if (!engine) {
     fmt::print(stderr, "error: {}\n", engine.error().message);
     return kExitInputError;
   }
+
+  // The devices: trackers on one session clock (s since the start, times the speed of the
+  // simulated and replayed devices), or with --speed 0 the simulated world as one stream.
+  const double speed = config.simulation.speed;
+  const bool one_stream = config.optical.driver == "sim" && config.em.driver == "sim" && speed == 0.0;
+  const auto start = std::chrono::steady_clock::now();
+  const auto session_clock = [start, pace = speed > 0.0 ? speed : 1.0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() * pace;
+  };
+  RunDevices run_devices;
+  if (!one_stream) {
+    auto made = make_run_devices(setup, session_clock, speed > 0.0 ? speed : 1.0, duration);
+    if (!made) return made.error();
+    run_devices = std::move(*made);
+    if (run_devices.hardware) {
+      duration = config.duration_s ? *config.duration_s : std::numeric_limits<double>::infinity();
+    } else if (run_devices.replay_end_s > 0.0 && !run_devices.world) {
+      duration = config.duration_s ? std::min(*config.duration_s, run_devices.replay_end_s) : run_devices.replay_end_s;
+    }
+    for (const RunDevice& d : run_devices.devices) fmt::print("device {}\n", d.description);
+  }
+  // Emulated hardware measures the scenario at scene time = UTC - epoch (`emulate --epoch`):
+  // with the same epoch the run knows the truth too.
+  const bool has_truth = one_stream || run_devices.all_simulated || a.scene_epoch_s.has_value();
+  const double truth_offset_s =
+      a.scene_epoch_s ? std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() -
+                            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() -
+                            *a.scene_epoch_s
+                      : 0.0;
 
   // The server and the recorder: poses are stamped in UTC from the run's start.
   const double utc_start_s =
@@ -141,14 +187,29 @@ int run_live(const RunArgs& a) {
   }
   const auto judge = [&](std::span<const fusion::ToolPose> poses) {
     const double t = poses[0].t_s;
+    if (!has_truth) {  // hardware or a recording: nothing to compare with
+      std::lock_guard lock(tally_mutex);
+      for (std::size_t k = 0; k < poses.size(); ++k) {
+        const Judged j{poses[k], std::numeric_limits<double>::quiet_NaN()};
+        ToolTally& s = tally[k];
+        if (s.served == 0) s.first_t = t;
+        s.last_t = t;
+        ++s.served;
+        ++s.by_source[static_cast<std::size_t>(j.pose.source)];
+        if (j.pose.status == TrackingStatus::Ok) ++s.ok;
+        s.last = j;
+        if (csv != nullptr) (void)csv_queue.push(j);
+      }
+      return;
+    }
     Pose T_ref_opt;
     if (options.reference_tool) {
-      T_ref_opt = (T_opt_world * truth.tools[setup.session.scene_tool[*options.reference_tool]].T_world_tool.pose_at(t))
+      T_ref_opt = (T_opt_world * truth.tools[setup.session.scene_tool[*options.reference_tool]].T_world_tool.pose_at(t + truth_offset_s))
                       .inverse();
     }
     std::lock_guard lock(tally_mutex);
     for (std::size_t k = 0; k < poses.size(); ++k) {
-      Pose T_true = T_opt_world * truth.tools[setup.session.scene_tool[k]].T_world_tool.pose_at(t);
+      Pose T_true = T_opt_world * truth.tools[setup.session.scene_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
       if (options.reference_tool && k != *options.reference_tool) T_true = T_ref_opt * T_true;
       const Judged j{poses[k], (poses[k].T_ref_tool.translation() - T_true.translation()).norm()};
       ToolTally& s = tally[k];
@@ -194,19 +255,42 @@ int run_live(const RunArgs& a) {
   pipeline.set_sample_tap([&](const Sample& sample) { session_out.on_sample(sample); });
   pipeline.start();
 
-  // 4. The devices: the simulated world's samples at their host times (scaled by speed).
+  // 4. The devices: each tracker's frames into the pipeline, until the end or Ctrl-C.
   std::optional<StopSignal> stop_signal;
   stop_signal.emplace();
   std::atomic<double> sim_time{0.0};
   std::atomic<bool> devices_done{false};
-  PacedFeed feed(pipeline, config.simulation.speed, /*from_first=*/false);
-  const auto start = feed.start();
+  std::vector<std::unique_ptr<devices::TrackerRunner>> runners;
+  for (const RunDevice& d : run_devices.devices) {
+    runners.push_back(std::make_unique<devices::TrackerRunner>(*d.tracker, [&pipeline, &d](std::span<const Sample> f) {
+      for (const Sample& s : f) (void)pipeline.push(d.to_engine(s));
+    }));
+    if (auto started = runners.back()->start(); !started) {
+      fmt::print(stderr, "error: devices.{}: {}\n", d.role, started.error().message);
+      for (auto& r : runners) r->stop();
+      pipeline.stop();
+      (void)session_out.stop();
+      return kExitInputError;
+    }
+  }
+  // The run's length counts from when every device tracks (a Flock of Birds takes 3 s to reset).
+  const double t_begin = one_stream ? 0.0 : session_clock();
   std::thread devices([&] {
-    experiments::SimulatedStream stream(*setup.world, duration);
-    Sample s;
-    while (!stop_signal->requested() && stream.next(s)) {
-      sim_time.store(stream.frame_true_s());
-      feed.push(s);
+    if (one_stream) {
+      PacedFeed feed(pipeline, 0.0, /*from_first=*/false);
+      experiments::SimulatedStream stream(*setup.world, duration);
+      Sample s;
+      while (!stop_signal->requested() && stream.next(s)) {
+        sim_time.store(stream.frame_true_s());
+        feed.push(s);
+      }
+    } else {
+      while (!stop_signal->requested() && session_clock() - t_begin < duration) {
+        sim_time.store(std::min(session_clock() - t_begin, duration));
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      for (auto& r : runners) r->stop();
+      sim_time.store(std::min(session_clock() - t_begin, duration));
     }
     devices_done.store(true);
   });
@@ -271,8 +355,30 @@ int run_live(const RunArgs& a) {
   }
 
   // 6. Summary.
-  fmt::print("\n{} after {:.2f} s of simulated time:\n", interrupted ? "interrupted" : "done", sim_time.load());
+  fmt::print("\n{} after {:.2f} s of {} time:\n", interrupted ? "interrupted" : "done", sim_time.load(),
+             has_truth ? "simulated" : "session");
   draw(true);
+  nlohmann::json devices_json = nlohmann::json::array();
+  for (std::size_t k = 0; k < runners.size(); ++k) {
+    const RunDevice& d = run_devices.devices[k];
+    const devices::TrackerRunnerCounts c = runners[k]->counts();
+    const std::string driver_counts = d.counts_text();
+    fmt::print("  device {}: {} frames, {} Ok samples, {} not Ok, {} faults, {} reconnects{}{}\n", d.description,
+               c.frames, c.ok_samples, c.other_samples, c.faults, c.reconnects, driver_counts.empty() ? "" : "; ",
+               driver_counts);
+    if (!c.last_error.empty()) fmt::print("    last fault: {}\n", c.last_error);
+    devices_json.push_back({{"role", d.role},
+                            {"driver", d.driver},
+                            {"description", d.description},
+                            {"frames", c.frames},
+                            {"ok_samples", c.ok_samples},
+                            {"other_samples", c.other_samples},
+                            {"faults", c.faults},
+                            {"reconnects", c.reconnects},
+                            {"last_error", c.last_error},
+                            {"driver_counts", driver_counts}});
+  }
+  if (!has_truth) fmt::print("  (no ground truth for these devices: the error columns are empty)\n");
   const fusion::PipelineStats ps = pipeline.stats();
   nlohmann::json summary;
   summary["scenario"] = setup.scene.name;
@@ -281,6 +387,8 @@ int run_live(const RunArgs& a) {
   summary["mode"] = std::string(fusion::to_string(setup.mode));
   summary["calibration"] = setup.calibration.origin;
   summary["simulated_s"] = sim_time.load();
+  summary["ground_truth"] = has_truth;
+  summary["devices"] = devices_json;
   summary["interrupted"] = interrupted;
   summary["samples"] = ps.samples;
   summary["dropped"] = ps.dropped;
@@ -353,6 +461,8 @@ void add_run_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--igtl-port", args->igtl_port, "OpenIGTLink server port (default 18944; 0: any free port)")
       ->check(CLI::Range(0, 65535));
   cmd->add_flag("--no-server", args->no_server, "Do not serve poses over OpenIGTLink");
+  cmd->add_option("--scene-epoch", args->scene_epoch_s,
+                  "Devices emulated with `emulate --epoch E`: judge the poses against the scenario's truth at UTC - E");
   cmd->callback([args, &exit_code] { exit_code = run_live(*args); });
 }
 

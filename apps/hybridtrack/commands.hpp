@@ -30,5 +30,6 @@ void add_detect_command(CLI::App& app, int& exit_code);
 void add_bench_command(CLI::App& app, int& exit_code);
 void add_replay_command(CLI::App& app, int& exit_code);
 void add_decode_command(CLI::App& app, int& exit_code);
+void add_emulate_command(CLI::App& app, int& exit_code);
 
 }  // namespace hybridtrack::app

@@ -1,0 +1,202 @@
+// End-to-end tests of hybridtrack on emulated hardware: `hybridtrack emulate fob` and
+// `emulate ndi-polaris` as separate processes on ptys, sharing one scene clock, and
+// `hybridtrack run` with the shipped configs/emulated-hardware.toml pointed at them: the
+// whole stack from serial bytes to served poses. Faults injected by the emulators (an
+// unplugged Flock of Birds, bad NDI CRCs) must be reported, recovered from, and never served
+// as Ok from the failed device.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "background_process.hpp"
+#include "cli_runner.hpp"
+
+namespace {
+
+using hybridtrack::testing::Background;
+using hybridtrack::testing::Cli;
+using hybridtrack::testing::run;
+using ::testing::HasSubstr;
+
+std::string cache_dir() {
+  return (std::filesystem::temp_directory_path() / "hybridtrack-cli-calibration-cache").string();
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// `text` with every `from` replaced by `to`.
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  for (std::size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size())) {
+    text.replace(at, from.size(), to);
+  }
+  return text;
+}
+
+class Hardware : public Cli {
+ protected:
+  /// Starts both emulators (extra arguments each) and writes the shipped configuration with
+  /// this test's pty links and absolute tool-file paths as "hw.toml".
+  void start_emulators(const std::vector<std::string>& fob_extra = {},
+                       const std::vector<std::string>& ndi_extra = {}) {
+    const std::string epoch = std::to_string(
+        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
+    std::vector<std::string> fob_args{"emulate", "fob", "--link", path("fob"), "--epoch", epoch, "--duration", "120"};
+    fob_args.insert(fob_args.end(), fob_extra.begin(), fob_extra.end());
+    std::vector<std::string> ndi_args{"emulate", "ndi-polaris", "--link", path("ndi"), "--epoch", epoch,
+                                      "--duration", "120"};
+    ndi_args.insert(ndi_args.end(), ndi_extra.begin(), ndi_extra.end());
+    fob_ = std::make_unique<Background>(fob_args, path("fob.log"));
+    ndi_ = std::make_unique<Background>(ndi_args, path("ndi.log"));
+    ASSERT_THAT(fob_->wait_for_line("fob emulator"), HasSubstr("(linked from " + path("fob") + ")"))
+        << fob_->output();
+    ASSERT_THAT(ndi_->wait_for_line("ndi-polaris emulator"), HasSubstr("(linked from " + path("ndi") + ")"))
+        << ndi_->output();
+
+    const std::string source = HYBRIDTRACK_SOURCE_DIR;
+    std::string config = read_file(source + "/configs/emulated-hardware.toml");
+    ASSERT_THAT(config, HasSubstr("/tmp/hybridtrack-fob"));
+    config = replaced(config, "/tmp/hybridtrack-fob", path("fob"));
+    config = replaced(config, "/tmp/hybridtrack-ndi", path("ndi"));
+    config = replaced(config, "\"configs/tools/", "\"" + source + "/configs/tools/");
+    config += "\n[calibration]\ncache_dir = \"" + cache_dir() + "\"\n[server]\nport = 0\n";
+    write("hw.toml", config);
+  }
+
+  /// `hybridtrack run` on the emulators for `seconds`; the summary JSON.
+  nlohmann::json run_on_emulators(int seconds, const std::string& extra = "") {
+    const auto r = run("run --config " + path("hw.toml") + " --duration " + std::to_string(seconds) +
+                       " --view none --summary-json " + path("summary.json") + " --poses-csv " + path("poses.csv") +
+                       " " + extra);
+    EXPECT_EQ(r.exit_code, 0) << r.output << "\nFOB emulator:\n" << fob_->output() << "\nNDI emulator:\n"
+                              << ndi_->output();
+    output_ = r.output;
+    return r.exit_code == 0 ? read_json("summary.json") : nlohmann::json{};
+  }
+
+  static const nlohmann::json& device(const nlohmann::json& summary, const std::string& role) {
+    for (const auto& d : summary["devices"]) {
+      if (d["role"] == role) return d;
+    }
+    static const nlohmann::json none;
+    ADD_FAILURE() << "no device " << role << " in " << summary.dump();
+    return none;
+  }
+
+  std::unique_ptr<Background> fob_, ndi_;
+  std::string output_;
+};
+
+TEST_F(Hardware, TheShippedConfigRunsTheHybridSystemOnEmulatedTrackers) {
+  start_emulators();
+  const nlohmann::json s = run_on_emulators(6);
+  ASSERT_FALSE(s.is_null());
+  EXPECT_FALSE(s["ground_truth"].get<bool>());
+  const nlohmann::json& em = device(s, "em");
+  const nlohmann::json& optical = device(s, "optical");
+  EXPECT_EQ(em["driver"], "fob");
+  EXPECT_EQ(optical["driver"], "ndi");
+  // 144 Hz and about 50 Hz for 6 s (the devices start within the run).
+  EXPECT_GT(em["frames"].get<int>(), 500) << output_;
+  EXPECT_GT(optical["frames"].get<int>(), 150) << output_;
+  EXPECT_EQ(em["faults"].get<int>(), 0) << em.dump();
+  EXPECT_EQ(optical["faults"].get<int>(), 0) << optical.dump();
+  EXPECT_THAT(em["driver_counts"].get<std::string>(), HasSubstr("rejected 0,"));
+  EXPECT_THAT(optical["driver_counts"].get<std::string>(), HasSubstr("bad CRC 0,"));
+  // Both tools tracked, fused from both devices, mostly Ok (the EM correction and the
+  // registration are the scenario's start-up calibration; the emulators measure that room).
+  for (const char* tool : {"Stylus", "Reference"}) {
+    EXPECT_GT(s["tools"][tool]["served"].get<int>(), 500) << tool;
+    EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.8) << tool << ": " << s["tools"][tool].dump();
+  }
+}
+
+TEST_F(Hardware, AnUnpluggedFlockOfBirdsIsReportedThenReconnected) {
+  // The run tracks from about 4.5 s of emulator time (a Flock of Birds reset takes 3.6 s); the
+  // bird is gone from 7 s to 9 s, the driver faults after 1 s of silence and reconnects (with
+  // another reset) once it answers again.
+  start_emulators({"--fault", "unplug:2000@7"});
+  const nlohmann::json s = run_on_emulators(14);
+  ASSERT_FALSE(s.is_null());
+  const nlohmann::json& em = device(s, "em");
+  EXPECT_GE(em["faults"].get<int>(), 1) << em.dump();
+  EXPECT_GE(em["reconnects"].get<int>(), 1) << em.dump();
+  EXPECT_GT(em["other_samples"].get<int>(), 0) << em.dump();
+  EXPECT_THAT(em["last_error"].get<std::string>(), HasSubstr("fob")) << em.dump();
+  EXPECT_THAT(fob_->output(), HasSubstr("fault unplug"));
+  // Tracking went on: the optical device never stopped, and after the reconnection the EM
+  // device delivered again (4 birds at 144 Hz: more Ok samples than the 2.5 s before the
+  // unplug give).
+  EXPECT_EQ(device(s, "optical")["faults"].get<int>(), 0);
+  EXPECT_GT(em["ok_samples"].get<int>(), 4 * 144 * 3) << em.dump();
+  for (const char* tool : {"Stylus", "Reference"}) EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.5) << tool;
+}
+
+TEST_F(Hardware, BadNdiCrcsAreCountedAndTrackingGoesOn) {
+  start_emulators({}, {"--fault", "bad-crc:3@2"});
+  const nlohmann::json s = run_on_emulators(5);
+  ASSERT_FALSE(s.is_null());
+  const nlohmann::json& optical = device(s, "optical");
+  EXPECT_THAT(optical["driver_counts"].get<std::string>(), HasSubstr("bad CRC 3,")) << optical.dump();
+  EXPECT_EQ(optical["faults"].get<int>(), 0) << optical.dump();
+  EXPECT_GT(optical["other_samples"].get<int>(), 0) << optical.dump();  // the frames with a bad CRC: Invalid
+}
+
+TEST_F(Hardware, ADeviceThatIsNotThereIsAClearError) {
+  write("bad.toml", "[devices.em]\ndriver = \"fob\"\nport = \"" + path("no-such-port") +
+                        "\"\n[server]\nport = 0\n[calibration]\ncache_dir = \"" + cache_dir() + "\"\n");
+  const auto r = run("run --config " + path("bad.toml") + " --duration 2 --view none");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("devices.em: "));
+  EXPECT_THAT(r.output, HasSubstr(path("no-such-port") + ": cannot open"));
+}
+
+TEST_F(Hardware, EmulateRefusesBadArgumentsNamingThem) {
+  auto r = run("emulate fob --fault melt@1 --duration 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("unknown kind 'melt'"));
+  r = run("emulate fob --fault stall:100 --duration 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("expected KIND[:N]@SECONDS"));
+  r = run("emulate fob --fault bad-crc@1 --duration 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("no CRC"));
+  r = run("emulate fob --tcp 0 --duration 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("no TCP interface"));
+  r = run("emulate ndi-polaris --scenario no-such-scenario --duration 1");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("no-such-scenario"));
+}
+
+TEST_F(Hardware, AnNdiEmulatorOverTcpServesAVegaClient) {
+  Background vega({"emulate", "ndi-polaris", "--tcp", "0", "--duration", "60"}, path("vega.log"));
+  const std::string line = vega.wait_for_line("listening on 127.0.0.1:");
+  ASSERT_FALSE(line.empty()) << vega.output();
+  write("vega.toml", "[devices.optical]\ndriver = \"ndi\"\ntcp = \"127.0.0.1:" + line + "\"\ntool_files = [\"" +
+                         std::string(HYBRIDTRACK_SOURCE_DIR) + "/configs/tools/emulated-tool-1.rom\"]\n" +
+                         "[devices.em]\ndriver = \"sim\"\n[server]\nport = 0\n[calibration]\ncache_dir = \"" +
+                         cache_dir() + "\"\n");
+  const auto r = run("run --config " + path("vega.toml") + " --duration 3 --view none --summary-json " +
+                     path("vega.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output << vega.output();
+  const nlohmann::json s = read_json("vega.json");
+  const nlohmann::json& optical = device(s, "optical");
+  EXPECT_GT(optical["frames"].get<int>(), 50) << optical.dump();
+  EXPECT_GT(optical["ok_samples"].get<int>(), 50) << optical.dump();
+  EXPECT_EQ(optical["faults"].get<int>(), 0) << optical.dump();
+  EXPECT_THAT(vega.output(), HasSubstr("client 127.0.0.1:"));
+}
+
+}  // namespace
