@@ -260,11 +260,17 @@ int run_live(const RunArgs& a) {
   stop_signal.emplace();
   std::atomic<double> sim_time{0.0};
   std::atomic<bool> devices_done{false};
+  // Devices open one after another (a Flock of Birds takes 3 s to reset): frames of hardware
+  // already tracking are let through only once all of it is, when the run begins (simulated
+  // and replayed devices open at once and lose nothing).
+  std::atomic<bool> feeding{!run_devices.hardware};
   std::vector<std::unique_ptr<devices::TrackerRunner>> runners;
   for (const RunDevice& d : run_devices.devices) {
-    runners.push_back(std::make_unique<devices::TrackerRunner>(*d.tracker, [&pipeline, &d](std::span<const Sample> f) {
-      for (const Sample& s : f) (void)pipeline.push(d.to_engine(s));
-    }));
+    runners.push_back(
+        std::make_unique<devices::TrackerRunner>(*d.tracker, [&pipeline, &d, &feeding](std::span<const Sample> f) {
+          if (!feeding.load(std::memory_order_acquire)) return;
+          for (const Sample& s : f) (void)pipeline.push(d.to_engine(s));
+        }));
     if (auto started = runners.back()->start(); !started) {
       fmt::print(stderr, "error: devices.{}: {}\n", d.role, started.error().message);
       for (auto& r : runners) r->stop();
@@ -275,6 +281,7 @@ int run_live(const RunArgs& a) {
   }
   // The run's length counts from when every device tracks (a Flock of Birds takes 3 s to reset).
   const double t_begin = one_stream ? 0.0 : session_clock();
+  feeding.store(true, std::memory_order_release);
   std::thread devices([&] {
     if (one_stream) {
       PacedFeed feed(pipeline, 0.0, /*from_first=*/false);
