@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -50,8 +51,11 @@ class Hardware : public Cli {
   /// this test's pty links and absolute tool-file paths as "hw.toml".
   void start_emulators(const std::vector<std::string>& fob_extra = {},
                        const std::vector<std::string>& ndi_extra = {}) {
-    const std::string epoch = std::to_string(
-        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
+    char epoch_text[32];
+    std::snprintf(epoch_text, sizeof epoch_text, "%.6f",
+                  std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
+    epoch_ = epoch_text;
+    const std::string& epoch = epoch_;
     std::vector<std::string> fob_args{"emulate", "fob", "--link", path("fob"), "--epoch", epoch, "--duration", "120"};
     fob_args.insert(fob_args.end(), fob_extra.begin(), fob_extra.end());
     std::vector<std::string> ndi_args{"emulate", "ndi-polaris", "--link", path("ndi"), "--epoch", epoch,
@@ -95,6 +99,7 @@ class Hardware : public Cli {
   }
 
   std::unique_ptr<Background> fob_, ndi_;
+  std::string epoch_;  ///< the emulators' scene clock (UTC s), for --scene-epoch
   std::string output_;
 };
 
@@ -120,6 +125,35 @@ TEST_F(Hardware, TheShippedConfigRunsTheHybridSystemOnEmulatedTrackers) {
     EXPECT_GT(s["tools"][tool]["served"].get<int>(), 500) << tool;
     EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.8) << tool << ": " << s["tools"][tool].dump();
   }
+}
+
+// Judged against the room the emulators measure: the poses made from serial bytes are as
+// accurate as the simulator's own devices give (a wrong hemisphere in the shipped config
+// mirrored a stylus sensor: its first pose was 182 mm off, DISTORTED).
+TEST_F(Hardware, PosesFromTheEmulatedTrackersMatchTheSceneTruth) {
+  start_emulators();
+  const nlohmann::json s = run_on_emulators(6, "--scene-epoch " + epoch_);
+  ASSERT_FALSE(s.is_null());
+  EXPECT_TRUE(s["ground_truth"].get<bool>());
+  for (const char* tool : {"Stylus", "Reference"}) {
+    const nlohmann::json& t = s["tools"][tool];
+    EXPECT_GT(t["ok_share"].get<double>(), 0.95) << tool << ": " << t.dump();
+    EXPECT_LT(t["ok_error_mean_mm"].get<double>(), 0.5) << tool << ": " << t.dump();
+    EXPECT_EQ(t["ok_above_limit"].get<int>(), 0) << tool << ": " << t.dump();
+  }
+  // No occlusion and no steel in or-case's first seconds: every served pose, of any status,
+  // is near the truth.
+  std::ifstream csv(path("poses.csv"));
+  std::string line;
+  std::getline(csv, line);
+  ASSERT_THAT(line, ::testing::EndsWith(",true_error_mm"));
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    ++rows;
+    const double error_mm = std::stod(line.substr(line.rfind(',') + 1));
+    ASSERT_LT(error_mm, 5.0) << line;
+  }
+  EXPECT_GT(rows, 1000);
 }
 
 TEST_F(Hardware, AnUnpluggedFlockOfBirdsIsReportedThenReconnected) {
