@@ -276,6 +276,9 @@ int run_live(const RunArgs& a) {
       for (auto& r : runners) r->stop();
       pipeline.stop();
       (void)session_out.stop();
+      csv_queue.close();
+      if (writer.joinable()) writer.join();
+      if (csv != nullptr) (void)std::fclose(csv);
       return kExitInputError;
     }
   }

@@ -190,8 +190,11 @@ TEST_F(Hardware, BadNdiCrcsAreCountedAndTrackingGoesOn) {
 TEST_F(Hardware, ADeviceThatIsNotThereIsAClearError) {
   write("bad.toml", "[devices.em]\ndriver = \"fob\"\nport = \"" + path("no-such-port") +
                         "\"\n[server]\nport = 0\n[calibration]\ncache_dir = \"" + cache_dir() + "\"\n");
-  const auto r = run("run --config " + path("bad.toml") + " --duration 2 --view none");
+  // With every output open (their threads are running when the device is opened).
+  const auto r = run("run --config " + path("bad.toml") + " --duration 2 --view none --poses-csv " +
+                     path("poses.csv") + " --record " + path("r.igs.mha"));
   EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::Not(HasSubstr("terminate")));
   EXPECT_THAT(r.output, HasSubstr("devices.em: "));
   EXPECT_THAT(r.output, HasSubstr(path("no-such-port") + ": cannot open"));
 }
