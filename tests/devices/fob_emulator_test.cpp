@@ -20,6 +20,7 @@
 #include "hybridtrack/devices/fob_examine.hpp"
 #include "hybridtrack/devices/fob_record.hpp"
 #include "hybridtrack/devices/transport.hpp"
+#include "support/served_emulator.hpp"
 
 namespace hybridtrack::devices {
 namespace {
@@ -77,26 +78,7 @@ class ScriptedSource final : public EmulatorSource {
   std::vector<TrackingStatus> status_;
 };
 
-/// The emulator serving a transport in a thread of its own until destroyed.
-class Served {
- public:
-  Served(FobEmulator& emulator, Transport& transport)
-      : thread_([this, &emulator, &transport] { result_ = emulator.serve(transport, stop_); }) {}
-  ~Served() { halt(); }
-  Served(const Served&) = delete;
-  Served& operator=(const Served&) = delete;
-  /// Stops serving; the result of `serve`.
-  Result<void> halt() {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    return result_;
-  }
-
- private:
-  std::atomic<bool> stop_{false};
-  Result<void> result_;
-  std::thread thread_;
-};
+using Served = hybridtrack::testing::ServedEmulator<FobEmulator>;
 
 /// The frames the emulator reported through `on_frame`.
 class FrameLog {

@@ -23,6 +23,7 @@
 #include "hybridtrack/devices/fob_record.hpp"
 #include "hybridtrack/devices/transport.hpp"
 #include "support/allocation_probe.hpp"
+#include "support/served_emulator.hpp"
 
 namespace hybridtrack::devices {
 namespace {
@@ -71,25 +72,7 @@ class ScriptedSource final : public EmulatorSource {
   Eigen::Vector3d centre_;
 };
 
-/// The emulator serving a transport in a thread of its own until halted or destroyed.
-class Served {
- public:
-  Served(FobEmulator& emulator, Transport& transport)
-      : thread_([this, &emulator, &transport] { result_ = emulator.serve(transport, stop_); }) {}
-  ~Served() { halt(); }
-  Served(const Served&) = delete;
-  Served& operator=(const Served&) = delete;
-  Result<void> halt() {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    return result_;
-  }
-
- private:
-  std::atomic<bool> stop_{false};
-  Result<void> result_;
-  std::thread thread_;
-};
+using Served = hybridtrack::testing::ServedEmulator<FobEmulator>;
 
 /// The source's measurement of every set the emulator sent, in order.
 class FrameLog {

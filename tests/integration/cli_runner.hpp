@@ -13,6 +13,12 @@
 
 namespace hybridtrack::testing {
 
+/// One start-up calibration cache for the end-to-end tests (keyed by its inputs, written
+/// atomically), so that only the first test that runs a scenario fits it.
+inline std::string cache_dir() {
+  return (std::filesystem::temp_directory_path() / "hybridtrack-cli-calibration-cache").string();
+}
+
 struct CliResult {
   int exit_code = -1;
   std::string output;  // stdout and stderr together

@@ -23,12 +23,9 @@ namespace {
 
 using hybridtrack::testing::Background;
 using hybridtrack::testing::Cli;
+using hybridtrack::testing::cache_dir;
 using hybridtrack::testing::run;
 using ::testing::HasSubstr;
-
-std::string cache_dir() {
-  return (std::filesystem::temp_directory_path() / "hybridtrack-cli-calibration-cache").string();
-}
 
 std::string read_file(const std::string& path) {
   std::ifstream in(path);

@@ -15,12 +15,8 @@ namespace {
 
 using hybridtrack::testing::Cli;
 using hybridtrack::testing::CliResult;
+using hybridtrack::testing::cache_dir;
 using hybridtrack::testing::run;
-
-/// One cache for every test of this file (keyed by the inputs, written atomically).
-std::string cache_dir() {
-  return (std::filesystem::temp_directory_path() / "hybridtrack-cli-calibration-cache").string();
-}
 
 class RunCli : public Cli {
  protected:

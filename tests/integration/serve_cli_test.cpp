@@ -34,12 +34,9 @@ using hybridtrack::igtl::testing::Received;
 using hybridtrack::testing::Background;
 using hybridtrack::testing::Cli;
 using hybridtrack::testing::CliResult;
+using hybridtrack::testing::cache_dir;
 using hybridtrack::testing::run;
 using Clock = std::chrono::steady_clock;
-
-std::string cache_dir() {
-  return (std::filesystem::temp_directory_path() / "hybridtrack-cli-calibration-cache").string();
-}
 
 /// One row of the run's poses CSV.
 struct CsvPose {
