@@ -5,6 +5,12 @@ add_executable(hybridtrack
   cmd_decode.cpp
   cmd_detect.cpp
   cmd_emulate.cpp
+  cmd_experiment.cpp
+  experiment_accuracy.cpp
+  experiment_detection.cpp
+  experiment_guarantee.cpp
+  experiment_plots.cpp
+  experiment_runner.cpp
   cmd_detect_recording.cpp
   detect_report.cpp
   cmd_evaluate.cpp

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   hybridtrack::app::add_bench_command(app, exit_code);
   hybridtrack::app::add_decode_command(app, exit_code);
   hybridtrack::app::add_emulate_command(app, exit_code);
+  hybridtrack::app::add_experiment_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
