@@ -104,6 +104,19 @@ hybridtrack_test(detection_scenario_test
   PROPERTIES FIXTURES_REQUIRED detection_runs ENVIRONMENT HYBRIDTRACK_DETECT_DIR=${HYBRIDTRACK_DETECT_DIR})
 add_dependencies(detection_scenario_test hybridtrack)
 
+# The experiment suite (`hybridtrack experiment all --quick`, about 30 s), written by a
+# fixture and checked against its documented keys and the paper's ranges.
+set(HYBRIDTRACK_EXPERIMENT_DIR "${CMAKE_CURRENT_BINARY_DIR}/experiment-run")
+add_test(NAME experiment_suite
+  COMMAND hybridtrack experiment all --quick --quiet --out ${HYBRIDTRACK_EXPERIMENT_DIR})
+set_tests_properties(experiment_suite PROPERTIES FIXTURES_SETUP experiment_run TIMEOUT 900)
+hybridtrack_test(experiment_test
+  SOURCES integration/experiment_test.cpp
+  DEPS nlohmann_json::nlohmann_json
+  PROPERTIES FIXTURES_REQUIRED experiment_run ENVIRONMENT HYBRIDTRACK_EXPERIMENT_DIR=${HYBRIDTRACK_EXPERIMENT_DIR})
+target_compile_definitions(experiment_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>")
+add_dependencies(experiment_test hybridtrack)
+
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
           experiments/scenario_calibration_test.cpp experiments/guarantee_test.cpp
