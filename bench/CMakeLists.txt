@@ -23,3 +23,7 @@ hybridtrack_set_warnings(fusion_bench)
 add_executable(igtl_bench igtl_bench.cpp)
 target_link_libraries(igtl_bench PRIVATE hybridtrack::igtl benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(igtl_bench)
+
+add_executable(devices_bench devices_bench.cpp)
+target_link_libraries(devices_bench PRIVATE hybridtrack::devices benchmark::benchmark benchmark::benchmark_main)
+hybridtrack_set_warnings(devices_bench)

@@ -225,4 +225,47 @@ void BM_ServerLatency(benchmark::State& state) {
 }
 BENCHMARK(BM_ServerLatency)->Arg(1)->Arg(8)->Iterations(1440)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
+/// Packing one pose set's messages as the server does per client: a TRANSFORM, a 2-tool
+/// TDATA and a STATUS, into a reused buffer (bytes per second: the wire size).
+void BM_PackTransform(benchmark::State& state) {
+  std::vector<std::uint8_t> out;
+  out.reserve(1024);
+  const hybridtrack::Pose T =
+      *hybridtrack::Pose::from_rotation_vector(Eigen::Vector3d(0.0, 0.3, 0.0), Eigen::Vector3d(10.0, -20.0, 1500.0));
+  for (auto _ : state) {
+    out.clear();
+    hybridtrack::igtl::append_transform(out, "StylusToTracker", 123456789ULL, T);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * out.size()));
+}
+BENCHMARK(BM_PackTransform);
+
+void BM_PackTdata(benchmark::State& state) {
+  std::vector<std::uint8_t> out;
+  out.reserve(1024);
+  const hybridtrack::Pose T =
+      *hybridtrack::Pose::from_rotation_vector(Eigen::Vector3d(0.0, 0.3, 0.0), Eigen::Vector3d(10.0, -20.0, 1500.0));
+  const std::array<hybridtrack::igtl::TrackingElement, 2> elements{{{"StylusToTracker", T}, {"ReferenceToTracker", T}}};
+  for (auto _ : state) {
+    out.clear();
+    hybridtrack::igtl::append_tdata(out, "Tracker", 123456789ULL, elements);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * out.size()));
+}
+BENCHMARK(BM_PackTdata);
+
+void BM_PackStatus(benchmark::State& state) {
+  std::vector<std::uint8_t> out;
+  out.reserve(1024);
+  for (auto _ : state) {
+    out.clear();
+    hybridtrack::igtl::append_status(out, "Stylus", 123456789ULL, hybridtrack::igtl::status_code_of(hybridtrack::TrackingStatus::Ok), 0, "", "OK optical");
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * out.size()));
+}
+BENCHMARK(BM_PackStatus);
+
 }  // namespace
