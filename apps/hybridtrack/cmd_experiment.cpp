@@ -97,7 +97,7 @@ int run_experiment(const ExperimentArgs& a) {
   }
   report += "\n";
   for (const std::string& n : kNames) {
-    if (want.contains(n) && sections.contains(n)) report += sections[n] + "\n";
+    if (want.contains(n) && sections.contains(n)) report += fmt::format("<a id=\"{}\"></a>\n\n{}\n", n, sections[n]);
   }
   if (auto w = io::write_text_file_atomic(c.out_dir / "REPORT.md", report); !w) {
     fmt::print(stderr, "error: {}\n", w.error().message);
