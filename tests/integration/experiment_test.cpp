@@ -192,4 +192,15 @@ TEST(ExperimentCli, RefusesAnUnknownExperimentAndAQuotedFolderNamingThem) {
   EXPECT_NE(out.find("quote"), std::string::npos) << out;
 }
 
+TEST(ExperimentCli, TheSameSeedGivesTheSameNumbers) {
+  LOAD_OR_SKIP(t, "table3");
+  const auto dir = std::filesystem::temp_directory_path() / "hybridtrack-experiment-again";
+  std::string out;
+  ASSERT_EQ(run("experiment table3 --quiet --seed 1 --out " + dir.string(), out), 0) << out;
+  std::ifstream in(dir / "table3.json");
+  ASSERT_TRUE(in);
+  EXPECT_EQ(nlohmann::json::parse(in), t);
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
