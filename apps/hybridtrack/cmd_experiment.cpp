@@ -29,6 +29,14 @@ ExperimentStep ExperimentContext::step(std::string label, std::vector<std::strin
   return ExperimentStep{std::move(label), std::move(args), work_dir / "logs" / (file + ".log")};
 }
 
+Result<nlohmann::json> read_json_file(const std::filesystem::path& path) {
+  auto text = io::read_text_file(path);
+  if (!text) return std::unexpected(text.error());
+  nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
+  if (j.is_discarded()) return fail(ErrorCode::Parse, fmt::format("{}: not JSON", path.string()));
+  return j;
+}
+
 namespace {
 
 const std::vector<std::string> kNames{"table1", "table2", "table3", "fig5", "fig6", "guarantee"};

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,9 @@ void add_guarantee_jobs(const ExperimentContext& c, std::vector<ExperimentJob>& 
 /// for DIR/NAME.png and DIR/NAME.svg. Fails naming the script when gnuplot fails.
 [[nodiscard]] Result<void> gnuplot(const std::filesystem::path& dir, const std::string& name, const std::string& script,
                                    int width = 900, int height = 560);
+
+/// A JSON file one of the experiment's commands wrote; `Parse` naming it when it is not JSON.
+[[nodiscard]] Result<nlohmann::json> read_json_file(const std::filesystem::path& path);
 
 /// "1.23 ± 0.45" (mm or deg, two decimals); "-" for a missing value.
 [[nodiscard]] std::string mean_sd(double mean, double sd);

@@ -62,14 +62,6 @@ double num(const nlohmann::json& j, const char* key) {
   return j.contains(key) && j[key].is_number() ? j[key].get<double>() : std::nan("");
 }
 
-Result<nlohmann::json> read_json_file(const std::filesystem::path& path) {
-  auto text = io::read_text_file(path);
-  if (!text) return std::unexpected(text.error());
-  nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
-  if (j.is_discarded()) return fail(ErrorCode::Parse, fmt::format("{}: not JSON", path.string()));
-  return j;
-}
-
 /// table1.json from the evaluations; the best model is the one with the lowest held-out mean.
 Result<void> finish_table1(const ExperimentContext& c) {
   nlohmann::json t;

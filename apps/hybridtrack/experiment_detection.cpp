@@ -25,14 +25,6 @@ constexpr std::array<const char*, 4> kThresholds{"0.5", "1.0", "1.5", "2.0"};
 const std::map<std::string, double> kPaperTable2{{"1.0", 0.67}, {"1.5", 0.39}, {"2.0", 0.28}};
 constexpr const char* kBody = "Plate";
 
-Result<nlohmann::json> read_json(const std::filesystem::path& path) {
-  auto text = io::read_text_file(path);
-  if (!text) return std::unexpected(text.error());
-  nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
-  if (j.is_discarded()) return fail(ErrorCode::Parse, fmt::format("{}: not JSON", path.string()));
-  return j;
-}
-
 /// The plate's entry of a detect report's paper_experiment.
 Result<nlohmann::json> plate_experiment(const nlohmann::json& report, const std::filesystem::path& path) {
   for (const auto& p : report["paper_experiment"]) {
@@ -118,7 +110,7 @@ std::string pct(const nlohmann::json& v) {
 
 Result<void> finish_table2(const ExperimentContext& c) {
   const auto noise = c.work_dir / "detect";
-  auto report = read_json(noise / "report.json");
+  auto report = read_json_file(noise / "report.json");
   if (!report) return std::unexpected(report.error());
   auto plate = plate_experiment(*report, noise / "report.json");
   if (!plate) return std::unexpected(plate.error());
@@ -203,7 +195,7 @@ Result<void> finish_table2(const ExperimentContext& c) {
 /// fig5.json / fig6.json and their plots from the noise-model run's paper experiment.
 Result<void> finish_figure(const ExperimentContext& c, int figure) {
   const auto path = c.work_dir / "detect" / "report.json";
-  auto report = read_json(path);
+  auto report = read_json_file(path);
   if (!report) return std::unexpected(report.error());
   auto plate = plate_experiment(*report, path);
   if (!plate) return std::unexpected(plate.error());

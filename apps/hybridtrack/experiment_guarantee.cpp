@@ -15,15 +15,16 @@ namespace {
 
 Result<void> finish_guarantee(const ExperimentContext& c, double strip_s) {
   const auto path = c.work_dir / "guarantee.json";
-  auto text = io::read_text_file(path);
-  if (!text) return std::unexpected(text.error());
-  nlohmann::json g = nlohmann::json::parse(*text, nullptr, false);
-  if (g.is_discarded() || !g.contains("fused") || !g.contains("arbitration")) {
+  auto read = read_json_file(path);
+  if (!read) return std::unexpected(read.error());
+  const nlohmann::json g = std::move(*read);
+  if (!g.contains("fused") || !g.contains("arbitration")) {
     return fail(ErrorCode::Parse, fmt::format("{}: not a bench guarantee report", path.string()));
   }
   if (auto w = write_json_file(c.out_dir / "guarantee.json", g); !w) return w;
   const auto v = [&](const char* mode, const char* key, const char* sub = nullptr) -> nlohmann::json {
-    const nlohmann::json& m = sub ? g[mode][sub] : g[mode];
+    static const nlohmann::json none = nlohmann::json::object();
+    const nlohmann::json& m = sub == nullptr ? g[mode] : g[mode].contains(sub) ? g[mode][sub] : none;
     return m.contains(key) ? m[key] : nlohmann::json(nullptr);
   };
   const auto fmt_mm = [](const nlohmann::json& x) {
