@@ -10,6 +10,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(HYBRIDTRACK_BUILD_TESTS "Build the test suite" ON)
 option(HYBRIDTRACK_BUILD_BENCH "Build the Google Benchmark suites" ON)
 option(HYBRIDTRACK_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
+option(HYBRIDTRACK_BUILD_FUZZ "Build the libFuzzer targets in fuzz/ (clang; the fuzz preset)" OFF)
 
 # Every dependency is a Debian package; nothing is vendored.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -37,6 +38,10 @@ add_subdirectory(apps/hybridtrack)
 if(HYBRIDTRACK_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(HYBRIDTRACK_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 if(HYBRIDTRACK_BUILD_BENCH)
