@@ -158,6 +158,10 @@ int emulate(const EmulateArgs& a) {
     listener.emplace(std::move(*l));
     fmt::print("{} emulator ({}, {} sensors) listening on {}:{}\n", a.device, a.scenario, (*source)->sensor_count(),
                a.host, listener->port());
+    if (!a.host.starts_with("127.")) {
+      fmt::print(stderr, "warning: --host {}: not a loopback address; the emulator answers anyone who connects\n",
+                 a.host);
+    }
   } else {
     auto p = devices::PtyPair::open();
     if (!p) {

@@ -34,6 +34,7 @@ std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
     o.max_rate_hz = server.max_rate_hz;
     o.valid_transforms_only = server.valid_transforms_only;
     o.client_queue_messages = server.client_queue_messages;
+    o.max_clients = server.max_clients;
     o.utc_offset_s = utc_offset_s;
     auto started = igtl::Server::start(std::move(o));
     if (!started) {

@@ -288,6 +288,11 @@ Result<void> Server::Impl::open() {
   wake_fd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd < 0) return fail(ErrorCode::Io, fmt::format("{}: eventfd: {}", endpoint, errno_text(errno)));
   spdlog::debug("igtl: serving on {}:{} ({} tools)", options.host, bound_port, tools.size());
+  if ((ntohl(address.sin_addr.s_addr) >> 24) != 127) {
+    spdlog::warn("igtl: serving on {}:{}, not a loopback address: OpenIGTLink has no authentication or encryption, "
+                 "so anyone who can reach it can read every pose and ask for data",
+                 options.host, bound_port);
+  }
   return {};
 }
 

@@ -339,7 +339,8 @@ void RunConfigReader::read_output(const TomlTable& table, OutputConfig& config) 
 }
 
 void RunConfigReader::read_server(const TomlTable& table, ServerConfig& config) const {
-  check_keys(table, {"enabled", "host", "port", "max_rate_hz", "valid_transforms_only", "client_queue_messages"});
+  check_keys(table,
+             {"enabled", "host", "port", "max_rate_hz", "valid_transforms_only", "client_queue_messages", "max_clients"});
   read_bool(table, "enabled", config.enabled);
   read_string(table, "host", true, config.host);
   if (const toml::node* node = find(table, "port")) {
@@ -357,6 +358,13 @@ void RunConfigReader::read_server(const TomlTable& table, ServerConfig& config) 
     if (i == nullptr) fail_type(*node, path, "an integer");
     if (i->get() < 1 || i->get() > 1'000'000) fail_value(*node, path, "from 1 to 1000000");
     config.client_queue_messages = static_cast<std::size_t>(i->get());
+  }
+  if (const toml::node* node = find(table, "max_clients")) {
+    const std::string path = key_path_child(table.path, "max_clients");
+    const auto* i = node->as_integer();
+    if (i == nullptr) fail_type(*node, path, "an integer");
+    if (i->get() < 1 || i->get() > 1024) fail_value(*node, path, "from 1 to 1024");
+    config.max_clients = static_cast<std::size_t>(i->get());
   }
 }
 

@@ -63,15 +63,17 @@ class Background {
     }
     return {};
   }
-  /// The port from "OpenIGTLink: serving on 127.0.0.1:PORT", waiting up to `timeout`; 0 if none.
+  /// The port from "OpenIGTLink: serving on HOST:PORT", waiting up to `timeout`; 0 if none.
   int wait_for_port(std::chrono::seconds timeout = std::chrono::seconds(120)) const {
     const auto until = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < until) {
       const std::string text = output();
-      const std::string key = "OpenIGTLink: serving on 127.0.0.1:";
+      const std::string key = "OpenIGTLink: serving on ";
       const std::size_t at = text.find(key);
-      if (at != std::string::npos && text.find('\n', at) != std::string::npos) {
-        return std::stoi(text.substr(at + key.size()));
+      const std::size_t end = at == std::string::npos ? at : text.find('\n', at);
+      if (end != std::string::npos) {
+        const std::size_t colon = text.rfind(':', end);
+        if (colon != std::string::npos && colon > at) return std::stoi(text.substr(colon + 1));
       }
       int status = 0;
       if (::waitpid(pid_, &status, WNOHANG) == pid_) return 0;

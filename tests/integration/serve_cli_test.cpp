@@ -2,6 +2,7 @@
 // free port with the simulated default, clients written with libopenigtlink, the poses they
 // receive checked against what the engine served (the run's poses CSV); recording, replay
 // and a kill -9 during a recording; replay of a real PLUS recording.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -33,6 +34,7 @@ using hybridtrack::igtl::testing::RawClient;
 using hybridtrack::igtl::testing::Received;
 using hybridtrack::testing::Background;
 using hybridtrack::testing::Cli;
+using ::testing::HasSubstr;
 using hybridtrack::testing::CliResult;
 using hybridtrack::testing::cache_dir;
 using hybridtrack::testing::run;
@@ -170,6 +172,26 @@ TEST_F(ServeCli, ClientsReceiveWhatTheEngineServed) {
   }
   EXPECT_EQ(matched, static_cast<int>(transforms.size()));
   EXPECT_GE(summary["server"]["bad_header"].get<int>(), 1) << "the rogue client's garbage was not noticed";
+}
+
+// Loopback is the default; another address is served only when asked for, with a warning,
+// and no more than max_clients at once.
+TEST_F(ServeCli, AnotherAddressThanLoopbackIsServedWithAWarningAndMaxClientsHolds) {
+  const auto loopback = run("run --config " + config() + " --duration 0.5 --speed 0 --view none");
+  ASSERT_EQ(loopback.exit_code, 0) << loopback.output;
+  EXPECT_THAT(loopback.output, HasSubstr("OpenIGTLink: serving on 127.0.0.1:"));
+  EXPECT_THAT(loopback.output, ::testing::Not(HasSubstr("no authentication")));
+
+  Background live({"run", "--config", config("host = \"0.0.0.0\"\nmax_clients = 2\n"), "--duration", "4", "--view",
+                   "none", "--summary-json", path("summary.json")},
+                  path("run.log"));
+  const int port = live.wait_for_port();
+  ASSERT_GT(port, 0) << live.output();
+  std::vector<RawClient> clients(4);
+  for (RawClient& c : clients) ASSERT_TRUE(c.connect(static_cast<std::uint16_t>(port)));
+  ASSERT_EQ(live.wait(), 0) << live.output();
+  EXPECT_THAT(live.output(), HasSubstr("not a loopback address: OpenIGTLink has no authentication"));
+  EXPECT_THAT(live.output(), HasSubstr("refused: 2 clients already (max_clients)"));
 }
 
 TEST_F(ServeCli, RecordingReplaysToTheSamePosesAndStatuses) {

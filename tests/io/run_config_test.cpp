@@ -58,6 +58,7 @@ void expect_defaults(const RunConfig& config) {
   EXPECT_EQ(config.server.max_rate_hz, d.server.max_rate_hz);
   EXPECT_EQ(config.server.valid_transforms_only, d.server.valid_transforms_only);
   EXPECT_EQ(config.server.client_queue_messages, d.server.client_queue_messages);
+  EXPECT_EQ(config.server.max_clients, d.server.max_clients);
 }
 
 // --- known answers ------------------------------------------------------------------------
@@ -149,6 +150,7 @@ port = 18945
 max_rate_hz = 60
 valid_transforms_only = false
 client_queue_messages = 64
+max_clients = 4
 )",
                                                     "run.toml");
   ASSERT_TRUE(config) << config.error().message;
@@ -181,6 +183,7 @@ client_queue_messages = 64
   EXPECT_EQ(config->server.max_rate_hz, 60.0);
   EXPECT_FALSE(config->server.valid_transforms_only);
   EXPECT_EQ(config->server.client_queue_messages, 64u);
+  EXPECT_EQ(config->server.max_clients, 4u);
 }
 
 TEST(RunConfig, IntegersAreAcceptedAsNumbers) {
@@ -365,6 +368,8 @@ TEST(RunConfigErrors, OtherValuesOutOfDomain) {
               HasSubstr("line 2: server.max_rate_hz: must be >= 0, got -5"));
   EXPECT_THAT(error_of("[server]\nclient_queue_messages = 0\n", ErrorCode::InvalidArgument),
               HasSubstr("line 2: server.client_queue_messages: must be from 1 to 1000000, got 0"));
+  EXPECT_THAT(error_of("[server]\nmax_clients = 5000\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: server.max_clients: must be from 1 to 1024, got 5000"));
   EXPECT_THAT(error_of("[server]\nhost = \"\"\n", ErrorCode::InvalidArgument),
               HasSubstr("line 2: server.host: must be a non-empty string"));
 }

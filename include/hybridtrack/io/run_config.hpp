@@ -105,6 +105,7 @@ struct ServerConfig {
   double max_rate_hz = 0.0;        ///< per-tool TRANSFORM rate cap (Hz); 0: every pose set
   bool valid_transforms_only = true;  ///< TRANSFORM only for Ok poses (PlusServer's SendValidTransformsOnly)
   std::size_t client_queue_messages = 512;  ///< messages a slow client may have waiting (oldest dropped)
+  std::size_t max_clients = 32;             ///< connections beyond this are accepted and closed at once
 };
 
 /// A whole configuration file.
