@@ -120,7 +120,7 @@ add_dependencies(experiment_test hybridtrack)
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
           experiments/scenario_calibration_test.cpp experiments/guarantee_test.cpp
-          experiments/simulated_tracker_test.cpp
+          experiments/simulated_tracker_test.cpp experiments/safety_invariant_test.cpp
   DEPS hybridtrack::experiments)
 
 hybridtrack_test(igtl_test

@@ -24,6 +24,7 @@ struct GuaranteeArgs {
   std::string scenario = "or-case";
   std::vector<std::uint64_t> seeds{2, 3, 4};
   double duration_s = 0.0;
+  double bound_margin_mm = 0.0;
   StartupCalibrationRequest calibration;
   std::string out;
   std::string poses_csv;
@@ -143,6 +144,7 @@ int run_guarantee(const GuaranteeArgs& a) {
   experiments::GuaranteeOptions options;
   options.seeds = a.seeds;
   options.duration_s = a.duration_s;
+  options.bound_margin_mm = a.bound_margin_mm;
   std::FILE* poses = nullptr;
   if (!a.poses_csv.empty()) {
     poses = std::fopen(a.poses_csv.c_str(), "w");
@@ -184,6 +186,7 @@ int run_guarantee(const GuaranteeArgs& a) {
     j["seeds"] = report->seeds;
     j["duration_s"] = report->duration_s;
     j["claim_mm"] = report->claim_mm;
+    j["bound_margin_mm"] = report->bound_margin_mm;
     j["calibration"] = calibration->origin;
     j["wall_s"] = wall;
     for (const experiments::ModeFigures& m : report->modes) j[std::string(fusion::to_string(m.mode))] = to_json(m);
@@ -206,6 +209,9 @@ void add_bench_command(CLI::App& app, int& exit_code) {
   g->add_option("--scenario", args->scenario, "Built-in scenario name or scene file")->capture_default_str();
   g->add_option("--seeds", args->seeds, "Noise seeds of the runs")->delimiter(',')->capture_default_str();
   g->add_option("--duration", args->duration_s, "Run only the first S seconds of each seed (0: all)")
+      ->check(non_negative_number());
+  g->add_option("--bound-margin", args->bound_margin_mm,
+                "An Ok pose breaks its bound when its true error exceeds bound + this (mm; default 0)")
       ->check(non_negative_number());
   g->add_option("--calibration", args->calibration.file, "Calibration file (default: the start-up calibration)")
       ->check(CLI::ExistingFile);

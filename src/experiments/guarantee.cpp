@@ -122,8 +122,10 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
           options.progress(run_number, total_runs, static_cast<double>(i) / static_cast<double>(samples.size()));
           next_progress = i + samples.size() / 50 + 1;
         }
+        Sample sample = samples[i];
+        if (options.mutate && !options.mutate(seed, sample)) continue;
         const auto t0 = std::chrono::steady_clock::now();
-        const std::span<const fusion::ToolPose> poses = engine->push(samples[i]);
+        const std::span<const fusion::ToolPose> poses = engine->push(sample);
         const auto t1 = std::chrono::steady_clock::now();
         const double ns = std::chrono::duration<double, std::nano>(t1 - t0).count();
         run.engine_ns += ns;

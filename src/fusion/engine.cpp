@@ -117,6 +117,12 @@ std::span<const ToolPose> FusionEngine::push(const Sample& s) {
     ++stats_.bad_time;
     return {};
   }
+  double& newest = optical ? newest_optical_s_ : newest_em_s_;
+  if (t < newest - kTimeBackwardsToleranceS) {
+    ++stats_.time_backwards;
+    return {};
+  }
+  newest = std::max(newest, t);
   Frame& frame = optical ? optical_ : em_;
   std::span<const ToolPose> served;
   if (frame.open && (s.time.device_s != frame.device_s || frame.present[slot])) served = complete(frame, optical);

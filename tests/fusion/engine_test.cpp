@@ -230,6 +230,22 @@ TEST(FusionEngine, SamplesWithANonFiniteTimeAreCountedAndIgnored) {
   EXPECT_DOUBLE_EQ(e.now_s(), 1.0) << "without a host time, the device time";
 }
 
+TEST(FusionEngine, SamplesOfADeviceWhoseClockWentBackAreCountedAndDropped) {
+  FusionEngine e = make_engine();
+  (void)e.push(optical_sample(5, kOptStylus, 2.0, 2.03));
+  (void)e.push(optical_sample(6, kOptStylus, 2.0, 2.03));
+  // 0.25 s before the newest optical sample: a clock that jumped back.
+  (void)e.push(optical_sample(5, kOptStylus, 1.75, 1.78));
+  EXPECT_EQ(e.stats().time_backwards, 1u);
+  // Within the tolerance (0.05 s back, as devices with other latencies interleave): taken.
+  (void)e.push(optical_sample(5, kOptStylus, 1.98, 1.98));
+  EXPECT_EQ(e.stats().time_backwards, 1u);
+  // The other device has its own newest time.
+  (void)e.push(em_sample(0, kEmStylus, 1.5, 1.51));
+  EXPECT_EQ(e.stats().time_backwards, 1u);
+  EXPECT_EQ(e.stats().bad_time, 0u);
+}
+
 TEST(FusionEngine, ReadingsAreRegisteredWithTheCalibration) {
   // A second calibration with another T_opt_em moves the EM-only pose accordingly.
   field::Calibration c = registration_only();

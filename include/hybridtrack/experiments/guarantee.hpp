@@ -31,6 +31,9 @@ struct GuaranteeOptions {
   double bound_margin_mm = 0.0; ///< an Ok pose with error > bound + margin breaks its bound (mm)
   /// Changes the engine options of a mode before the run (tests, ablations); may be empty.
   std::function<void(fusion::FusionMode, fusion::EngineOptions&)> tweak;
+  /// Fault injection (tests): called with a copy of every sample before it is pushed, with the
+  /// seed; it may change the sample, and returning false drops it. May be empty.
+  std::function<bool(std::uint64_t seed, Sample&)> mutate;
   /// Called with every served pose, its true error (mm) and the seed; may be empty.
   std::function<void(fusion::FusionMode, std::uint64_t seed, const fusion::ToolPose&, double error_mm)> on_pose;
   /// Called now and then with (run number, runs, fraction of this run done); may be empty.

@@ -58,12 +58,20 @@ struct EngineOptions {
 };
 
 /// Counters of the engine.
+/// How far a device's sample may lie before the newest one of that device (s): more is a
+/// clock going backwards, and the sample is dropped (`EngineStats::time_backwards`).
+inline constexpr double kTimeBackwardsToleranceS = 0.1;
+
 struct EngineStats {
   std::uint64_t samples = 0;
   std::uint64_t optical_frames = 0;
   std::uint64_t em_frames = 0;
   std::uint64_t unknown = 0;      ///< samples of an unknown device or sensor
   std::uint64_t bad_time = 0;     ///< samples with a non-finite time
+  /// Samples dropped because their measurement time lies more than `kTimeBackwardsToleranceS`
+  /// before the newest of their device's (a clock that jumped back): they would be fused as
+  /// if they were old.
+  std::uint64_t time_backwards = 0;
   std::uint64_t served = 0;       ///< poses served
 };
 
@@ -117,6 +125,9 @@ class FusionEngine {
   Frame optical_, em_;
   std::vector<ToolPose> out_;
   double now_s_ = -std::numeric_limits<double>::infinity();
+  /// Newest measurement time per device (optical, EM), for the clock-backwards check (s).
+  double newest_optical_s_ = -std::numeric_limits<double>::infinity();
+  double newest_em_s_ = -std::numeric_limits<double>::infinity();
   EngineStats stats_;
 };
 
