@@ -100,8 +100,11 @@ TEST(SafetyInvariant, OkPosesStayWithinTheirBoundAndEveryFaultShowsUnderRandomFa
       case Fault::EmInvalid:
         if (em) s.status = TrackingStatus::Invalid;
         return true;
-      case Fault::ClockBack:  // the device's clock (its host time is our steady clock's)
-        s.time.device_s -= 0.25;
+      case Fault::ClockBack:  // the EM device's clock and its host stamps jump back 0.25 s
+        if (em) {
+          s.time.device_s -= 0.25;
+          s.time.host_s -= 0.25;
+        }
         return true;
       case Fault::EmRateCollapse:
         return !em || em_count % 12 == 0;
@@ -137,6 +140,7 @@ TEST(SafetyInvariant, OkPosesStayWithinTheirBoundAndEveryFaultShowsUnderRandomFa
         break;
       case Fault::EmGone:
       case Fault::EmInvalid:
+      case Fault::ClockBack:  // its samples are dropped as older than the newest: EM is gone
         violates = is_ok && p.source != Source::Optical;
         break;
       case Fault::BothGone:
