@@ -244,6 +244,21 @@ TEST_F(MaxClients, ConnectionsBeyondTheLimitAreClosedAtOnce) {
   EXPECT_EQ(server_->stats().clients_accepted, 4u);
 }
 
+TEST_F(MaxClients, HundredsOfConnectionsAreRefusedWhileTheClientsInKeepBeingServed) {
+  std::vector<RawClient> crowd(300);
+  std::size_t connected = 0;
+  for (RawClient& c : crowd) connected += c.connect(server_->port()) ? 1 : 0;
+  EXPECT_EQ(connected, crowd.size());
+  ASSERT_TRUE(wait_connected(*server_, 3));
+  // The good client (in from the start) still gets every pose set.
+  expect_served(*server_, good_, 7.0);
+  EXPECT_EQ(server_->stats().clients_connected, 3u);
+  EXPECT_GE(server_->stats().clients_refused, crowd.size() - 2);
+  for (RawClient& c : crowd) c.close();
+  ASSERT_TRUE(wait_connected(*server_, 1));
+  expect_served(*server_, good_, 8.0);
+}
+
 TEST_F(ServerFault, GarbageFloodIsClosedAndItsWarningsAreLimited) {
   const auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(5000);
   sink->set_pattern("%v");
