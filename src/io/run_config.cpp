@@ -352,20 +352,10 @@ void RunConfigReader::read_server(const TomlTable& table, ServerConfig& config) 
   }
   read_number(table, "max_rate_hz", Domain::NonNegative, config.max_rate_hz);
   read_bool(table, "valid_transforms_only", config.valid_transforms_only);
-  if (const toml::node* node = find(table, "client_queue_messages")) {
-    const std::string path = key_path_child(table.path, "client_queue_messages");
-    const auto* i = node->as_integer();
-    if (i == nullptr) fail_type(*node, path, "an integer");
-    if (i->get() < 1 || i->get() > 1'000'000) fail_value(*node, path, "from 1 to 1000000");
-    config.client_queue_messages = static_cast<std::size_t>(i->get());
+  if (const auto n = optional_integer(table, "client_queue_messages", 1, 1'000'000)) {
+    config.client_queue_messages = static_cast<std::size_t>(*n);
   }
-  if (const toml::node* node = find(table, "max_clients")) {
-    const std::string path = key_path_child(table.path, "max_clients");
-    const auto* i = node->as_integer();
-    if (i == nullptr) fail_type(*node, path, "an integer");
-    if (i->get() < 1 || i->get() > 1024) fail_value(*node, path, "from 1 to 1024");
-    config.max_clients = static_cast<std::size_t>(i->get());
-  }
+  if (const auto n = optional_integer(table, "max_clients", 1, 1024)) config.max_clients = static_cast<std::size_t>(*n);
 }
 
 RunConfig RunConfigReader::read(const toml::table& root) const {

@@ -10,24 +10,12 @@
 #include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "support/or_case_calibration.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
 
-/// or-case's start-up calibration (its run up to the first change, 198 s), once for the file.
-const field::Calibration& or_case_calibration() {
-  static const field::Calibration calibration = [] {
-    auto scene = sim::load_scenario("or-case");
-    EXPECT_TRUE(scene.has_value());
-    ScenarioCalibrationOptions o;
-    o.run_dir = std::filesystem::temp_directory_path() / "hybridtrack-guarantee-test-run";
-    auto c = calibrate_scenario(*scene, o);
-    std::filesystem::remove_all(o.run_dir);
-    EXPECT_TRUE(c.has_value()) << c.error().message;
-    return c->calibration;
-  }();
-  return calibration;
-}
+using hybridtrack::testing::or_case_calibration;
 
 TEST(Guarantee, NoOkPoseBreaksTheClaimOrItsBoundOnOneSeed) {
   auto scene = sim::load_scenario("or-case");

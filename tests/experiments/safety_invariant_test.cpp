@@ -16,9 +16,12 @@
 #include "hybridtrack/experiments/guarantee.hpp"
 #include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "support/or_case_calibration.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
+
+using hybridtrack::testing::or_case_calibration;
 
 /// The stated margin: an `Ok` pose's true error stays within its bound plus this (mm).
 constexpr double kMarginMm = 0.5;
@@ -52,20 +55,6 @@ std::vector<Window> schedule(std::uint64_t seed, double duration_s) {
     out.push_back({static_cast<Fault>(kind(rng)), from, from + length(rng)});
   }
   return out;
-}
-
-const field::Calibration& or_case_calibration() {
-  static const field::Calibration calibration = [] {
-    auto scene = sim::load_scenario("or-case");
-    EXPECT_TRUE(scene.has_value());
-    ScenarioCalibrationOptions o;
-    o.run_dir = std::filesystem::temp_directory_path() / "hybridtrack-safety-invariant-run";
-    auto c = calibrate_scenario(*scene, o);
-    std::filesystem::remove_all(o.run_dir);
-    EXPECT_TRUE(c.has_value()) << c.error().message;
-    return c->calibration;
-  }();
-  return calibration;
 }
 
 TEST(SafetyInvariant, OkPosesStayWithinTheirBoundAndEveryFaultShowsUnderRandomFaults) {
