@@ -253,7 +253,9 @@ TEST_F(MaxClients, HundredsOfConnectionsAreRefusedWhileTheClientsInKeepBeingServ
   // The good client (in from the start) still gets every pose set.
   expect_served(*server_, good_, 7.0);
   EXPECT_EQ(server_->stats().clients_connected, 3u);
-  EXPECT_GE(server_->stats().clients_refused, crowd.size() - 2);
+  // Every connection beyond the limit is accepted and closed, as the server gets to it.
+  EXPECT_TRUE(wait_until([&] { return server_->stats().clients_refused >= crowd.size() - 2; }))
+      << server_->stats().clients_refused << " refused";
   for (RawClient& c : crowd) c.close();
   ASSERT_TRUE(wait_connected(*server_, 1));
   expect_served(*server_, good_, 8.0);
@@ -263,7 +265,15 @@ TEST_F(ServerFault, GarbageFloodIsClosedAndItsWarningsAreLimited) {
   const auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(5000);
   sink->set_pattern("%v");
   const std::shared_ptr<spdlog::logger> previous = spdlog::default_logger();
+  // The default logger is swapped only while no server thread runs (spdlog does not guard
+  // the swap against a thread logging through it): a server of its own for this test.
+  server_.reset();
   spdlog::set_default_logger(std::make_shared<spdlog::logger>("igtl_test", sink));
+  server_ = start_server(options());
+  ASSERT_TRUE(server_);
+  LibClient good;
+  ASSERT_TRUE(good.connect(server_->port()));
+  ASSERT_TRUE(wait_connected(*server_, 1));
 
   RawClient raw;
   ASSERT_TRUE(raw.connect(server_->port()));
@@ -275,9 +285,11 @@ TEST_F(ServerFault, GarbageFloodIsClosedAndItsWarningsAreLimited) {
   (void)raw.send(flood);  // the server may close before taking all of it
   EXPECT_TRUE(raw.closed_by_server());
   EXPECT_TRUE(wait_connected(*server_, 1));
+  expect_served(*server_, good, 7.0);
+  EXPECT_EQ(server_->stats().bad_crc, 1000u);  // closed at the 1000th faulty message
+  server_.reset();
   spdlog::set_default_logger(previous);
 
-  EXPECT_EQ(server_->stats().bad_crc, 1000u);  // closed at the 1000th faulty message
   std::vector<std::string> lines;
   for (std::string line : sink->last_formatted()) {
     while (!line.empty() && (line.back() == '\n' || line.back() == '\r')) line.pop_back();
@@ -293,7 +305,6 @@ TEST_F(ServerFault, GarbageFloodIsClosedAndItsWarningsAreLimited) {
   EXPECT_EQ(crc_lines.size(), 10u + 10u);
   EXPECT_LE(lines.size(), crc_lines.size() + 2);
   EXPECT_NE(lines.back().find("1000 faulty messages: closing"), std::string::npos) << lines.back();
-  expect_served(*server_, good_, 7.0);
 }
 
 TEST_F(ServerFault, BadSttBodiesAreAnsweredWithStatusOne) {
