@@ -15,26 +15,17 @@
 #include <vector>
 
 #include "hybridtrack/devices/capture_log.hpp"
+#include "support/hex_bytes.hpp"
 
 namespace hybridtrack::devices {
 namespace {
+
+using hybridtrack::testing::from_hex;
 
 using ::testing::HasSubstr;
 using Bytes = std::vector<std::uint8_t>;
 
 const std::filesystem::path kInput = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
-
-Bytes from_hex(std::string_view hex) {
-  Bytes out;
-  std::string digits;
-  for (const char c : hex) {
-    if (c != ' ') digits += c;
-  }
-  for (std::size_t i = 0; i + 1 < digits.size(); i += 2) {
-    out.push_back(static_cast<std::uint8_t>(std::stoul(digits.substr(i, 2), nullptr, 16)));
-  }
-  return out;
-}
 
 /// PROTOCOLS.md section 1 (POSITION/QUATERNION, 36 in, group address 2) and section 2.
 const Bytes kGoldenFob = from_hex("e3 11 0e 77 00 00 7f 3f 00 00 00 00 00 00 02");

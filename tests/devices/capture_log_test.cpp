@@ -1,4 +1,5 @@
 #include "hybridtrack/devices/capture_log.hpp"
+#include "support/hex_bytes.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -14,12 +15,10 @@
 namespace hybridtrack::devices {
 namespace {
 
+using hybridtrack::testing::bytes_of;
+
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
-
-std::vector<std::uint8_t> bytes_of(std::string_view s) {
-  return {s.begin(), s.end()};
-}
 
 CaptureLog parse_ok(std::string_view text) {
   auto log = parse_capture_log(text, "test.txt");

@@ -4,6 +4,7 @@
 // bytes for the expected handle reports, the device's error codes, and serving over a pty (break
 // and baud line events, faults) and over TCP.
 #include "hybridtrack/devices/ndi_emulator.hpp"
+#include "support/hex_bytes.hpp"
 
 #include <gtest/gtest.h>
 
@@ -17,6 +18,9 @@
 
 namespace hybridtrack::devices {
 namespace {
+
+using hybridtrack::testing::from_hex;
+using hybridtrack::testing::bytes_of;
 
 using std::chrono::milliseconds;
 using Bytes = std::vector<std::uint8_t>;
@@ -46,28 +50,6 @@ Sample sample(TrackingStatus status, Eigen::Quaterniond q, Eigen::Vector3d t, do
 
 Sample ok_sample(double x) {
   return sample(TrackingStatus::Ok, Eigen::Quaterniond(0.9, 0.1, -0.2, 0.3), Eigen::Vector3d(x, -20.0, -1500.0), 0.1);
-}
-
-Bytes from_hex(std::string_view hex) {
-  Bytes out;
-  int high = -1;
-  for (const char c : hex) {
-    int v = -1;
-    if (c >= '0' && c <= '9') v = c - '0';
-    if (c >= 'a' && c <= 'f') v = c - 'a' + 10;
-    if (v < 0) continue;
-    if (high < 0) {
-      high = v;
-    } else {
-      out.push_back(static_cast<std::uint8_t>(high * 16 + v));
-      high = -1;
-    }
-  }
-  return out;
-}
-
-Bytes bytes_of(std::string_view text) {
-  return Bytes(text.begin(), text.end());
 }
 
 std::string cmd(std::string_view name, std::string_view parameters = {}) {

@@ -11,34 +11,15 @@
 #include <vector>
 
 #include "support/allocation_probe.hpp"
+#include "support/hex_bytes.hpp"
 
 namespace hybridtrack::devices {
 namespace {
 
+using hybridtrack::testing::from_hex;
+using hybridtrack::testing::bytes_of;
+
 using Bytes = std::vector<std::uint8_t>;
-
-Bytes from_hex(std::string_view hex) {
-  Bytes out;
-  int high = -1;
-  for (const char c : hex) {
-    int v = -1;
-    if (c >= '0' && c <= '9') v = c - '0';
-    if (c >= 'a' && c <= 'f') v = c - 'a' + 10;
-    if (c >= 'A' && c <= 'F') v = c - 'A' + 10;
-    if (v < 0) continue;
-    if (high < 0) {
-      high = v;
-    } else {
-      out.push_back(static_cast<std::uint8_t>(high * 16 + v));
-      high = -1;
-    }
-  }
-  return out;
-}
-
-Bytes bytes_of(std::string_view text) {
-  return Bytes(text.begin(), text.end());
-}
 
 /// The golden BX frame of PROTOCOLS.md §2.
 const Bytes kGoldenBx = from_hex(

@@ -2,6 +2,7 @@
 // value, round trips through libopenigtlink's own message classes (CRC checked), the header
 // checks, timestamps, names, and the decoders' size errors.
 #include "hybridtrack/igtl/wire.hpp"
+#include "support/hex_bytes.hpp"
 
 #include <gtest/gtest.h>
 #include <igtlMessageHeader.h>
@@ -20,25 +21,9 @@
 namespace hybridtrack::igtl {
 namespace {
 
-using Bytes = std::vector<std::uint8_t>;
+using hybridtrack::testing::from_hex;
 
-Bytes from_hex(std::string_view hex) {
-  Bytes out;
-  int nibble = -1;
-  for (const char c : hex) {
-    int v = -1;
-    if (c >= '0' && c <= '9') v = c - '0';
-    if (c >= 'a' && c <= 'f') v = c - 'a' + 10;
-    if (v < 0) continue;
-    if (nibble < 0) {
-      nibble = v;
-    } else {
-      out.push_back(static_cast<std::uint8_t>(nibble * 16 + v));
-      nibble = -1;
-    }
-  }
-  return out;
-}
+using Bytes = std::vector<std::uint8_t>;
 
 Pose make_pose(double angle_rad, const Eigen::Vector3d& axis, const Eigen::Vector3d& t) {
   return *Pose::from_quaternion(Eigen::Quaterniond(Eigen::AngleAxisd(angle_rad, axis.normalized())), t);
