@@ -9,6 +9,7 @@
 #include <cmath>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <span>
 
 #include "experiment.hpp"
 #include "hybridtrack/core/statistics.hpp"
@@ -63,7 +64,8 @@ double num(const nlohmann::json& j, const char* key) {
 }
 
 /// table1.json from the evaluations; the best model is the one with the lowest held-out mean.
-Result<void> finish_table1(const ExperimentContext& c) {
+/// table1.json and its section; the best model's name.
+Result<std::string> finish_table1(const ExperimentContext& c) {
   nlohmann::json t;
   for (const char* m : kMethods) {
     for (const char* set : kTestSets) {
@@ -85,7 +87,7 @@ Result<void> finish_table1(const ExperimentContext& c) {
       {"calibration", "the 5 x 5 x 5 grid (N = 125, stylus sensor, dwell-averaged), seed " + std::to_string(c.seed)},
       {"on_grid", "the grid re-measured with single readings, seed " + std::to_string(c.seed + 1)},
       {"held_out", "the plate's two sensors at 100 random poses (off the grid), dwell-averaged"}};
-  if (auto w = write_json_file(c.out_dir / "table1.json", out); !w) return w;
+  if (auto w = write_json_file(c.out_dir / "table1.json", out); !w) return std::unexpected(w.error());
 
   const auto row = [&](const std::string& label, const nlohmann::json& cell) {
     return fmt::format("| {} | {} | {} | {} | {} | {} |\n", label,
@@ -118,7 +120,42 @@ Result<void> finish_table1(const ExperimentContext& c) {
   }
   md += "Data: [table1.json](table1.json). Field before and after correction: ![field](field.png)\n";
   c.add_section("table1", md);
-  return {};
+  return best;
+}
+
+/// One row of a simulator pairs.csv: measured and true EM positions (EM frame), the optical
+/// reference (optical frame), mm.
+struct PairRow {
+  std::string sensor, dwell;
+  Eigen::Vector3d em, true_em, opt;
+};
+
+/// The rows of `sensors` in a pairs.csv; errors name the file, line and column.
+Result<std::vector<PairRow>> read_pair_rows(const std::filesystem::path& path, std::span<const std::string> sensors) {
+  auto table = io::CsvTable::read(path);
+  if (!table) return std::unexpected(table.error());
+  std::vector<std::size_t> k;
+  for (const char* name :
+       {"sensor", "dwell", "em_x", "em_y", "em_z", "true_em_x", "true_em_y", "true_em_z", "opt_x", "opt_y", "opt_z"}) {
+    auto i = table->require_column(name);
+    if (!i) return std::unexpected(i.error());
+    k.push_back(*i);
+  }
+  std::vector<PairRow> rows;
+  for (std::size_t r = 0; r < table->row_count(); ++r) {
+    const std::string& sensor = table->cell(r, k[0]);
+    if (std::find(sensors.begin(), sensors.end(), sensor) == sensors.end()) continue;
+    PairRow row{sensor, table->cell(r, k[1]), {}, {}, {}};
+    for (int a = 0; a < 3; ++a) {
+      for (auto [v, col] : {std::pair{&row.em, k[2 + a]}, {&row.true_em, k[5 + a]}, {&row.opt, k[8 + a]}}) {
+        auto x = table->number(r, col);
+        if (!x) return std::unexpected(x.error());
+        (*v)[a] = *x;
+      }
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
 }
 
 struct Distances {
@@ -139,30 +176,11 @@ nlohmann::json distance_summary(const std::vector<double>& d) {
 
 /// The plate's two sensors per dwell: the EM distance uncorrected, and corrected by each model.
 Result<Distances> plate_distances(const ExperimentContext& c) {
-  auto table = io::CsvTable::read(c.work_dir / "paper-lab" / "pairs.csv");
-  if (!table) return std::unexpected(table.error());
-  const auto col = [&](const char* name) { return table->require_column(name); };
-  std::map<std::string, std::size_t> k;
-  for (const char* name : {"sensor", "dwell", "em_x", "em_y", "em_z", "true_em_x", "true_em_y", "true_em_z"}) {
-    auto i = col(name);
-    if (!i) return std::unexpected(i.error());
-    k[name] = *i;
-  }
+  const std::string plate[] = {"plate.s1", "plate.s2"};
+  auto rows = read_pair_rows(c.work_dir / "paper-lab" / "pairs.csv", plate);
+  if (!rows) return std::unexpected(rows.error());
   std::map<std::string, std::pair<Eigen::Vector3d, Eigen::Vector3d>> s1, s2;  // by dwell: measured, true
-  for (std::size_t r = 0; r < table->row_count(); ++r) {
-    const std::string& sensor = table->cell(r, k["sensor"]);
-    if (sensor != "plate.s1" && sensor != "plate.s2") continue;
-    Eigen::Vector3d em, truth;
-    for (int a = 0; a < 3; ++a) {
-      auto v = table->number(r, k[std::string("em_") + "xyz"[a]]);
-      auto w = table->number(r, k[std::string("true_em_") + "xyz"[a]]);
-      if (!v) return std::unexpected(v.error());
-      if (!w) return std::unexpected(w.error());
-      em[a] = *v;
-      truth[a] = *w;
-    }
-    (sensor == "plate.s1" ? s1 : s2)[table->cell(r, k["dwell"])] = {em, truth};
-  }
+  for (const PairRow& r : *rows) (r.sensor == plate[0] ? s1 : s2)[r.dwell] = {r.em, r.true_em};
   Distances d;
   std::vector<std::pair<std::string, field::EmCorrector>> correctors;
   std::vector<field::Calibration> calibrations;
@@ -233,57 +251,31 @@ Result<void> finish_table3(const ExperimentContext& c) {
 /// field.csv and field.png/svg: at the grid nodes of the middle layer, the EM position's error
 /// against the optical reference (optical frame, as table1 measures it) before correction
 /// (eq. 1 only) and after the best model's (eq. 3), drawn in the EM frame's axes.
-Result<void> finish_field(const ExperimentContext& c) {
-  auto table = io::CsvTable::read(c.work_dir / "paper-lab-single" / "pairs.csv");
-  if (!table) return std::unexpected(table.error());
-  auto t1 = read_json_file(c.out_dir / "table1.json");
-  const std::string best = t1 && (*t1).contains("best_method") ? (*t1)["best_method"].get<std::string>() : "poly";
+Result<void> finish_field(const ExperimentContext& c, const std::string& best) {
+  const std::string grid[] = {"stylus"};
+  auto rows = read_pair_rows(c.work_dir / "paper-lab-single" / "pairs.csv", grid);
+  if (!rows) return std::unexpected(rows.error());
+  const std::vector<PairRow>& nodes = *rows;
   auto cal = field::read_calibration_file(c.work_dir / fmt::format("cal-{}.json", best));
   if (!cal) return std::unexpected(cal.error());
   const field::EmCorrector corrector(*cal);
-  const Pose T_em_opt = cal->T_opt_em.inverse();
-  std::vector<std::size_t> k;
-  for (const char* name :
-       {"sensor", "em_x", "em_y", "em_z", "true_em_x", "true_em_y", "true_em_z", "opt_x", "opt_y", "opt_z"}) {
-    auto i = table->require_column(name);
-    if (!i) return std::unexpected(i.error());
-    k.push_back(*i);
-  }
-  struct Node {
-    Eigen::Vector3d em, truth, opt;
-  };
-  std::vector<Node> nodes;
-  for (std::size_t r = 0; r < table->row_count(); ++r) {
-    if (table->cell(r, k[0]) != "stylus") continue;
-    Node n;
-    for (int a = 0; a < 3; ++a) {
-      auto v = table->number(r, k[1 + a]);
-      auto w = table->number(r, k[4 + a]);
-      auto o = table->number(r, k[7 + a]);
-      if (!v || !w || !o) return std::unexpected(!v ? v.error() : !w ? w.error() : o.error());
-      n.em[a] = *v;
-      n.truth[a] = *w;
-      n.opt[a] = *o;
-    }
-    nodes.push_back(n);
-  }
+  const Eigen::Matrix3d R_em_opt = cal->T_opt_em.inverse().rotation().toRotationMatrix();
   if (nodes.empty()) return fail(ErrorCode::NotFound, "field: no grid node in paper-lab-single/pairs.csv");
   std::vector<double> zs;
-  for (const Node& n : nodes) zs.push_back(n.truth.z());
+  for (const PairRow& n : nodes) zs.push_back(n.true_em.z());
   std::nth_element(zs.begin(), zs.begin() + static_cast<long>(zs.size() / 2), zs.end());
   const double z_mid = zs[zs.size() / 2];
   std::string csv =
       "x_mm,y_mm,z_mm,before_dx_mm,before_dy_mm,before_dz_mm,before_mm,after_dx_mm,after_dy_mm,"
       "after_dz_mm,after_mm\n";
-  for (const Node& n : nodes) {
-    if (std::abs(n.truth.z() - z_mid) > 1.0) continue;
-    const Eigen::Matrix3d R_em_opt = T_em_opt.rotation().toRotationMatrix();
+  for (const PairRow& n : nodes) {
+    if (std::abs(n.true_em.z() - z_mid) > 1.0) continue;
     const Eigen::Vector3d before = R_em_opt * (cal->T_opt_em * n.em - n.opt);
     const field::CorrectedReading r = corrector.correct(n.em, nullptr);
     const Eigen::Vector3d after = r.status == TrackingStatus::Ok ? Eigen::Vector3d(R_em_opt * (r.p_opt_mm - n.opt))
                                                                  : Eigen::Vector3d::Constant(std::nan(""));
-    csv += fmt::format("{:.3f},{:.3f},{:.3f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f}\n", n.truth.x(),
-                       n.truth.y(), n.truth.z(), before.x(), before.y(), before.z(), before.norm(), after.x(),
+    csv += fmt::format("{:.3f},{:.3f},{:.3f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f}\n", n.true_em.x(),
+                       n.true_em.y(), n.true_em.z(), before.x(), before.y(), before.z(), before.norm(), after.x(),
                        after.y(), after.z(), after.norm());
   }
   if (auto w = io::write_text_file_atomic(c.out_dir / "field.csv", csv); !w) return w;
@@ -342,8 +334,9 @@ void add_accuracy_jobs(const ExperimentContext& c, bool table1, bool table3, std
   }
   if (table1) {
     jobs.push_back(ExperimentJob{"table1", fits, {}, [c] {
-                                   if (auto r = finish_table1(c); !r) return r;
-                                   return finish_field(c);
+                                   auto best = finish_table1(c);
+                                   if (!best) return Result<void>(std::unexpected(best.error()));
+                                   return finish_field(c, *best);
                                  }});
   }
   if (table3) jobs.push_back(ExperimentJob{"table3", fits, {}, [c] { return finish_table3(c); }});
