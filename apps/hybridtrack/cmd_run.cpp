@@ -102,9 +102,7 @@ int run_live(const RunArgs& a) {
   if (a.record) config.output.record = *a.record;
   if (a.igtl_port) config.server.port = *a.igtl_port;
   if (a.no_server) config.server.enabled = false;
-  const bool any_hardware = config.optical.driver == "fob" || config.optical.driver == "ndi" ||
-                            config.em.driver == "fob" || config.em.driver == "ndi";
-  if (any_hardware && config.simulation.speed != 1.0) {
+  if ((config.optical.hardware() || config.em.hardware()) && config.simulation.speed != 1.0) {
     fmt::print(stderr, "error: simulation.speed (--speed): must be 1 with hardware devices, got {}\n",
                config.simulation.speed);
     return kExitUsage;
@@ -187,31 +185,21 @@ int run_live(const RunArgs& a) {
   }
   const auto judge = [&](std::span<const fusion::ToolPose> poses) {
     const double t = poses[0].t_s;
-    if (!has_truth) {  // hardware or a recording: nothing to compare with
-      std::lock_guard lock(tally_mutex);
-      for (std::size_t k = 0; k < poses.size(); ++k) {
-        const Judged j{poses[k], std::numeric_limits<double>::quiet_NaN()};
-        ToolTally& s = tally[k];
-        if (s.served == 0) s.first_t = t;
-        s.last_t = t;
-        ++s.served;
-        ++s.by_source[static_cast<std::size_t>(j.pose.source)];
-        if (j.pose.status == TrackingStatus::Ok) ++s.ok;
-        s.last = j;
-        if (csv != nullptr) (void)csv_queue.push(j);
-      }
-      return;
-    }
+    // The true pose of tool k at t (hardware or a recording without an epoch: none).
+    const auto T_true_of = [&](std::size_t k) {
+      return T_opt_world * truth.tools[setup.session.scene_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
+    };
     Pose T_ref_opt;
-    if (options.reference_tool) {
-      T_ref_opt = (T_opt_world * truth.tools[setup.session.scene_tool[*options.reference_tool]].T_world_tool.pose_at(t + truth_offset_s))
-                      .inverse();
-    }
+    if (has_truth && options.reference_tool) T_ref_opt = T_true_of(*options.reference_tool).inverse();
     std::lock_guard lock(tally_mutex);
     for (std::size_t k = 0; k < poses.size(); ++k) {
-      Pose T_true = T_opt_world * truth.tools[setup.session.scene_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
-      if (options.reference_tool && k != *options.reference_tool) T_true = T_ref_opt * T_true;
-      const Judged j{poses[k], (poses[k].T_ref_tool.translation() - T_true.translation()).norm()};
+      double error_mm = std::numeric_limits<double>::quiet_NaN();
+      if (has_truth) {
+        Pose T_true = T_true_of(k);
+        if (options.reference_tool && k != *options.reference_tool) T_true = T_ref_opt * T_true;
+        error_mm = (poses[k].T_ref_tool.translation() - T_true.translation()).norm();
+      }
+      const Judged j{poses[k], error_mm};
       ToolTally& s = tally[k];
       if (s.served == 0) s.first_t = t;
       s.last_t = t;
@@ -219,10 +207,12 @@ int run_live(const RunArgs& a) {
       ++s.by_source[static_cast<std::size_t>(j.pose.source)];
       if (j.pose.status == TrackingStatus::Ok) {
         ++s.ok;
-        s.ok_error_sum += j.error_mm;
-        s.ok_error_max = std::max(s.ok_error_max, j.error_mm);
-        if (j.error_mm > j.pose.error_bound_mm) ++s.ok_above_bound;
-        if (j.error_mm > options.fusion.limits.error_limit_mm) ++s.ok_above_limit;
+        if (has_truth) {
+          s.ok_error_sum += j.error_mm;
+          s.ok_error_max = std::max(s.ok_error_max, j.error_mm);
+          if (j.error_mm > j.pose.error_bound_mm) ++s.ok_above_bound;
+          if (j.error_mm > options.fusion.limits.error_limit_mm) ++s.ok_above_limit;
+        }
       }
       s.last = j;
       if (csv != nullptr) (void)csv_queue.push(j);

@@ -25,15 +25,14 @@ Result<void> apply_config(const io::RunConfig& c, const std::vector<fusion::Engi
   if (f.bias_time_constant_s) o.fusion.bias.time_constant_s = *f.bias_time_constant_s;
   // Hardware reports when it is read: its latency is what the configuration says, else 0
   // (not the simulator's figure).
-  const auto hardware = [](const io::DeviceConfig& d) { return d.driver == "fob" || d.driver == "ndi"; };
   if (c.optical.latency_s) {
     o.optical_latency_s = *c.optical.latency_s;
-  } else if (hardware(c.optical)) {
+  } else if (c.optical.hardware()) {
     o.optical_latency_s = 0.0;
   }
   if (c.em.latency_s) {
     o.em_latency_s = *c.em.latency_s;
-  } else if (hardware(c.em)) {
+  } else if (c.em.hardware()) {
     o.em_latency_s = 0.0;
   }
   if (f.reference != "optical") {

@@ -64,6 +64,9 @@ struct DeviceConfig {
   std::string reply = "bx";             ///< tracking reply: "bx" (binary) or "tx" (text)
   // Replay
   std::string file;  ///< replay: the recording (`hybridtrack run --record`)
+
+  /// A real (or emulated) device: "fob" or "ndi", read in real time.
+  [[nodiscard]] bool hardware() const { return driver == "fob" || driver == "ndi"; }
 };
 
 /// [fusion]: the per-tool estimator (fields as `fusion::FusionOptions`).
