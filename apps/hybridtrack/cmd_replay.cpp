@@ -311,7 +311,7 @@ int run_replay(const ReplayArgs& a) {
     fmt::print("  OpenIGTLink port {}: {} clients, {} messages sent\n", of.port, of.server->clients_accepted,
                of.server->messages_sent);
   }
-  if (!of.record_path.empty()) fmt::print("  recorded {} frames to {}\n", of.recorded_frames, of.record_path);
+  if (!of.record_path.empty()) print_recorded(of);
   if (a.summary_json) {
     if (auto w = write_json_file(*a.summary_json, summary); !w) {
       fmt::print(stderr, "error: --summary-json: {}\n", w.error().message);

@@ -426,8 +426,11 @@ int run_live(const RunArgs& a) {
                          {"unknown_type", of.server->unknown_type}};
   }
   if (!of.record_path.empty()) {
-    fmt::print("  recorded {} frames to {}\n", of.recorded_frames, of.record_path);
-    summary["record"] = {{"path", of.record_path}, {"frames", of.recorded_frames}, {"dropped", of.record_dropped}};
+    print_recorded(of);
+    summary["record"] = {{"path", of.record_path},
+                         {"frames", of.recorded_frames},
+                         {"unwritten", of.record_unwritten},
+                         {"dropped", of.record_dropped}};
   }
   if (!config.output.summary_json.empty()) {
     if (auto w = write_json_file(config.output.summary_json, summary); !w) {

@@ -87,9 +87,27 @@ void SessionOutputs::write_loop() {
   set.reserve(recorder_->info().tools.size());
   Entry e;
   auto last_flush = clock::now();
+  bool failing = false;  // the last flush failed
+  const auto count = [&] {
+    recorded_frames_.store(recorder_->written_frames());
+    record_unwritten_.store(recorder_->frames() - recorder_->written_frames() + recorder_->lost_frames());
+  };
   const auto flush = [&] {
-    if (auto f = recorder_->flush(); !f && !write_failed_.exchange(true)) write_error_ = f.error().message;
-    recorded_frames_.store(recorder_->frames());
+    auto f = recorder_->flush();
+    if (!f) {
+      if (!write_failed_.exchange(true)) write_error_ = f.error().message;
+      if (!failing) {
+        fmt::print(stderr,
+                   "error: output.record: {}; tracking goes on, unwritten frames wait in memory (up to {} MiB) and "
+                   "writing is retried every 0.5 s\n",
+                   f.error().message, recorder_->backlog_limit() >> 20);
+      }
+    } else if (failing) {
+      fmt::print(stderr, "output.record: {}: writing again ({} frames in the file)\n", record_path_,
+                 recorder_->written_frames());
+    }
+    failing = !f;
+    count();
     last_flush = clock::now();
   };
   for (;;) {
@@ -111,7 +129,7 @@ void SessionOutputs::write_loop() {
   }
   if (!set.empty()) recorder_->add_pose_set(set);  // a set cut by a drop: keep what came
   if (auto c = recorder_->close(); !c && !write_failed_.exchange(true)) write_error_ = c.error().message;
-  recorded_frames_.store(recorder_->frames());
+  count();
 }
 
 bool SessionOutputs::stop() {
@@ -121,7 +139,8 @@ bool SessionOutputs::stop() {
   if (writer_.joinable()) writer_.join();
   if (server_) server_->stop();
   if (write_failed_.load()) {
-    fmt::print(stderr, "error: output.record: {}\n", write_error_);
+    fmt::print(stderr, "error: output.record: {} frames of {} are not in the file; the first failure: {}\n",
+               record_unwritten_.load(), record_path_, write_error_);
     return false;
   }
   if (queue_ && queue_->dropped() > 0) {
@@ -140,8 +159,18 @@ OutputFigures SessionOutputs::figures() const {
   }
   f.record_path = record_path_;
   f.recorded_frames = recorded_frames_.load();
+  f.record_unwritten = record_unwritten_.load();
   f.record_dropped = queue_ ? queue_->dropped() : 0;
   return f;
+}
+
+void print_recorded(const OutputFigures& figures) {
+  if (figures.record_unwritten == 0) {
+    fmt::print("  recorded {} frames to {}\n", figures.recorded_frames, figures.record_path);
+  } else {
+    fmt::print("  recorded {} frames to {}; {} more are not in the file (writes failed)\n", figures.recorded_frames,
+               figures.record_path, figures.record_unwritten);
+  }
 }
 
 std::uint16_t SessionOutputs::port() const {

@@ -4,7 +4,10 @@
 // time: the server copies each pose set into its own queue; the recorder's writer thread
 // takes samples and pose sets from a bounded queue (lossless, waiting, when the session runs
 // as fast as possible; drop-oldest and counted in real time) and flushes the file at least
-// every 0.5 s, so a killed process loses at most the last second.
+// every 0.5 s, so a killed process loses at most the last second. When writes fail (a full
+// disk) tracking and serving go on: the failure is printed at once, the unwritten frames wait
+// in memory (up to the writer's backlog limit, then new ones are dropped and counted), every
+// flush retries, and the summary says how many frames the file holds.
 
 #include <atomic>
 #include <cstdint>
@@ -30,9 +33,13 @@ struct OutputFigures {
   std::optional<igtl::ServerStats> server;
   std::uint16_t port = 0;
   std::string record_path;
-  std::size_t recorded_frames = 0;
+  std::size_t recorded_frames = 0;  ///< frames in the file (written by a successful flush)
+  std::size_t record_unwritten = 0;  ///< frames recorded but not in the file (writes failed)
   std::uint64_t record_dropped = 0;  ///< entries lost because the recorder fell behind (real time only)
 };
+
+/// Prints "  recorded N frames to FILE" (and how many are not in it when writes failed).
+void print_recorded(const OutputFigures& figures);
 
 class SessionOutputs {
  public:
@@ -72,7 +79,7 @@ class SessionOutputs {
   bool lossless_ = false;
   std::unique_ptr<fusion::BoundedQueue<Entry>> queue_;
   std::thread writer_;
-  std::atomic<std::size_t> recorded_frames_{0};
+  std::atomic<std::size_t> recorded_frames_{0}, record_unwritten_{0};
   std::atomic<bool> write_failed_{false};
   std::string write_error_;  ///< set by the writer thread before it ends
   bool stopped_ = false;

@@ -109,6 +109,9 @@ SequenceWriter::SequenceWriter(SequenceWriter&& other) noexcept
       flushed_frames_(std::exchange(other.flushed_frames_, 0)),
       dimsize_frames_(std::exchange(other.dimsize_frames_, 0)),
       dropped_frames_(std::exchange(other.dropped_frames_, 0)),
+      backlog_dropped_(std::exchange(other.backlog_dropped_, 0)),
+      backlog_reported_(std::exchange(other.backlog_reported_, 0)),
+      backlog_limit_(other.backlog_limit_),
       data_end_(std::exchange(other.data_end_, 0)),
       dimsize_at_(std::exchange(other.dimsize_at_, 0)),
       open_frame_(std::exchange(other.open_frame_, false)) {
@@ -129,6 +132,9 @@ SequenceWriter& SequenceWriter::operator=(SequenceWriter&& other) noexcept {
     flushed_frames_ = std::exchange(other.flushed_frames_, 0);
     dimsize_frames_ = std::exchange(other.dimsize_frames_, 0);
     dropped_frames_ = std::exchange(other.dropped_frames_, 0);
+    backlog_dropped_ = std::exchange(other.backlog_dropped_, 0);
+    backlog_reported_ = std::exchange(other.backlog_reported_, 0);
+    backlog_limit_ = other.backlog_limit_;
     data_end_ = std::exchange(other.data_end_, 0);
     dimsize_at_ = std::exchange(other.dimsize_at_, 0);
     open_frame_ = std::exchange(other.open_frame_, false);
@@ -190,6 +196,11 @@ void SequenceWriter::end_frame() {
     ++dropped_frames_;
     return;
   }
+  if (pending_end_ > backlog_limit_) {
+    pending_.resize(pending_end_);  // writes keep failing: memory stays bounded
+    ++backlog_dropped_;
+    return;
+  }
   pending_end_ = pending_.size();
   ++frames_;
 }
@@ -231,6 +242,13 @@ Result<void> SequenceWriter::flush() {
                                              flushed_frames_, describe(err)));
     }
     dimsize_frames_ = flushed_frames_;
+  }
+  if (backlog_dropped_ > backlog_reported_) {
+    const std::size_t n = backlog_dropped_ - backlog_reported_;
+    backlog_reported_ = backlog_dropped_;
+    return fail(ErrorCode::Io, fmt::format("{}: {} frames were not kept while writes failed (more than {} bytes "
+                                           "waited unwritten)",
+                                           path_.string(), n, backlog_limit_));
   }
   if (dropped_frames_ > 0) {
     return fail(ErrorCode::InvalidArgument,

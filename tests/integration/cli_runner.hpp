@@ -24,8 +24,10 @@ struct CliResult {
   std::string output;  // stdout and stderr together
 };
 
-inline CliResult run(const std::string& args) {
-  const std::string cmd = std::string(HYBRIDTRACK_EXE) + " " + args + " 2>&1";
+/// Runs `hybridtrack ARGS` through /bin/sh; `shell_prefix` goes before the program (e.g.
+/// "ulimit -f 100; exec ").
+inline CliResult run(const std::string& args, const std::string& shell_prefix = "") {
+  const std::string cmd = shell_prefix + std::string(HYBRIDTRACK_EXE) + " " + args + " 2>&1";
   CliResult r;
   FILE* pipe = ::popen(cmd.c_str(), "r");
   if (pipe == nullptr) return r;

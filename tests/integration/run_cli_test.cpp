@@ -1,6 +1,7 @@
 // End-to-end tests of `hybridtrack run` (the live hybrid tracker on the simulated or-case)
 // and `hybridtrack bench guarantee`. They share one calibration cache, so only the first
 // start-up fits a calibration.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -10,6 +11,8 @@
 #include <string>
 
 #include "cli_runner.hpp"
+#include "hybridtrack/io/plus_sequence.hpp"
+#include "hybridtrack/io/recording.hpp"
 
 namespace {
 
@@ -118,6 +121,36 @@ TEST_F(RunCli, BenchGuaranteeWritesBothModes) {
   // Two occlusions in the first 100 s: only the fused mode bridges them.
   EXPECT_GT(g["fused"]["ok_share"].get<double>(), g["arbitration"]["ok_share"].get<double>());
   EXPECT_GT(g["fused"]["occluded"]["ok_share"].get<double>(), 0.9);
+}
+
+TEST_F(RunCli, ADiskThatFillsMidRunIsReportedAtOnceTrackingGoesOnAndTheFileLoads) {
+  // The file size limit stands in for a full disk: writes past 3 MB (sh counts 512-byte
+  // blocks) fail with EFBIG, as they would with ENOSPC; about 8 MB would be written.
+  const CliResult r = run("run --config " + config() + " --duration 20 --speed 10 --view none --record " +
+                              path("rec.igs.mha") + " --summary-json " + path("s.json"),
+                          "trap '' XFSZ; ulimit -f 6000; exec ");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: output.record: " + path("rec.igs.mha") + ": cannot write frames"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("File too large; tracking goes on"));
+  // Navigation did not stop: the whole run was served, as well as without a recording.
+  const nlohmann::json s = nlohmann::json::parse(read("s.json"));
+  for (const char* tool : {"Stylus", "Reference"}) {
+    EXPECT_GT(s["tools"][tool]["served"].get<int>(), 3500) << tool;
+    EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.9) << tool;
+    EXPECT_EQ(s["tools"][tool]["ok_above_limit"].get<int>(), 0) << tool;
+  }
+  // The summary says how much of the recording is in the file, and the file holds exactly that.
+  const auto written = s["record"]["frames"].get<std::size_t>();
+  const auto unwritten = s["record"]["unwritten"].get<std::size_t>();
+  EXPECT_GT(written, 0u);
+  EXPECT_GT(unwritten, 0u);
+  EXPECT_THAT(r.output, ::testing::HasSubstr(std::to_string(unwritten) + " more are not in the file (writes failed)"));
+  auto file = hybridtrack::io::read_sequence_file(path("rec.igs.mha"));
+  ASSERT_TRUE(file) << file.error().message;
+  EXPECT_EQ(file->frames.size(), written);
+  auto recording = hybridtrack::io::read_recording(path("rec.igs.mha"));
+  ASSERT_TRUE(recording) << recording.error().message;
+  EXPECT_TRUE(recording->truncation.empty()) << recording->truncation;
 }
 
 }  // namespace

@@ -353,6 +353,51 @@ TEST(SequenceWriter, FailedFlushKeepsTheFramesAndALaterFlushWritesThem) {
   EXPECT_EQ(file.header_value("DimSize"), "0 0 300");
 }
 
+TEST(SequenceWriter, WhileWritesFailTheBacklogIsBoundedAndTheDroppedFramesAreCountedOnce) {
+  const testing::TempDir dir;
+  const auto path = dir / "full.igs.mha";
+  SequenceWriter writer = create_ok(path);
+  writer.set_backlog_limit(2000);
+  const auto add = [&](std::size_t i) {
+    writer.begin_frame();
+    writer.add_number("Timestamp", static_cast<double>(i));
+    writer.add_field("Padding", std::string(60, 'x'));  // 113 bytes a frame (index below 10000)
+    writer.end_frame();
+  };
+  const auto size = std::filesystem::file_size(path);
+  std::size_t next = 0;
+  {
+    const FileSizeLimit limit(size);  // the disk is full from the start
+    ASSERT_TRUE(limit.ok());
+    for (int flush = 0; flush < 5; ++flush) {
+      for (int k = 0; k < 10; ++k) add(next++);
+      auto failed = writer.flush();
+      ASSERT_FALSE(failed.has_value());
+      EXPECT_EQ(failed.error().code, ErrorCode::Io);
+    }
+    // Frames are kept while at most 2000 bytes wait: 18 (the 18th brings 17 * 113 = 1921 to
+    // 2034); the 32 ended after them were dropped.
+    EXPECT_EQ(writer.flushed_frames(), 0u);
+    EXPECT_EQ(writer.frames(), 18u);
+    EXPECT_EQ(writer.lost_frames(), 32u);
+  }
+  // Space comes back: the kept frames are written, the drop is reported once, with its count.
+  const std::size_t kept = writer.frames();
+  auto reported = writer.flush();
+  ASSERT_FALSE(reported.has_value());
+  EXPECT_EQ(reported.error().code, ErrorCode::Io);
+  EXPECT_THAT(reported.error().message,
+              HasSubstr(fmt::format("{}: {} frames were not kept while writes failed", path.string(), 50 - kept)));
+  EXPECT_EQ(writer.flushed_frames(), kept);
+  add(next++);
+  ASSERT_TRUE(writer.flush().has_value());
+  const SequenceFile file = read_ok(path);
+  ASSERT_EQ(file.frames.size(), kept + 1);
+  for (std::size_t i = 0; i < file.frames.size(); ++i) EXPECT_EQ(file.frames[i].index, i);  // no gap in the indices
+  EXPECT_EQ(file.frames.back().field("Timestamp"), "50");
+  EXPECT_EQ(file.frames[kept - 1].field("Timestamp"), std::to_string(kept - 1));
+}
+
 TEST(SequenceWriter, CloseIsIdempotentAndTheDestructorFlushes) {
   const testing::TempDir dir;
   const auto path = dir / "close.igs.mha";

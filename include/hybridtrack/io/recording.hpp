@@ -136,6 +136,13 @@ class RecordingWriter {
 
   /// Frames so far, the open sample frame included.
   [[nodiscard]] std::size_t frames() const noexcept;
+  /// Frames in the file as of the last successful flush.
+  [[nodiscard]] std::size_t written_frames() const noexcept { return writer_.flushed_frames(); }
+  /// Frames not kept (see `SequenceWriter::end_frame`: a full disk for minutes).
+  [[nodiscard]] std::size_t lost_frames() const noexcept { return writer_.lost_frames(); }
+  /// See `SequenceWriter::set_backlog_limit`.
+  void set_backlog_limit(std::size_t bytes) noexcept { writer_.set_backlog_limit(bytes); }
+  [[nodiscard]] std::size_t backlog_limit() const noexcept { return writer_.backlog_limit(); }
   /// Poses not written (see `add_pose_set`).
   [[nodiscard]] std::size_t dropped_poses() const noexcept { return dropped_poses_; }
   [[nodiscard]] const RecordingInfo& info() const noexcept { return info_; }

@@ -63,13 +63,16 @@ class SequenceWriter {
   /// Ends the open frame (it is written at the next flush). A frame without fields is
   /// dropped (a file cannot hold it) and takes no index; a frame beyond index
   /// `kMaxSequenceFrameIndex` is dropped too (readers refuse such indices) and reported by
-  /// `flush`. Without an open frame, nothing happens.
+  /// `flush`, and so is a frame ended while more than `backlog_limit()` bytes of ended frames
+  /// wait unwritten (writes keep failing: a full disk), so that memory stays bounded. Without
+  /// an open frame, nothing happens.
   void end_frame();
 
   /// Writes the frames ended since the last flush to the file (no fsync); an open frame stays
   /// open. `Io` error naming the path and frames; after an error the writer keeps the frames
-  /// and a later flush retries. `InvalidArgument` once frames were dropped beyond
-  /// `kMaxSequenceFrameIndex` (the others are written).
+  /// (up to `backlog_limit()` bytes) and a later flush retries. `Io` too, once, when frames
+  /// were dropped over the backlog limit since the last flush (the others are written).
+  /// `InvalidArgument` once frames were dropped beyond `kMaxSequenceFrameIndex`.
   [[nodiscard]] Result<void> flush();
   /// Ends an open frame, flushes, fsyncs and closes. Idempotent. The writer is closed even
   /// when this fails; frames not written then are lost.
@@ -77,6 +80,12 @@ class SequenceWriter {
 
   [[nodiscard]] std::size_t frames() const noexcept { return frames_; }  ///< frames ended
   [[nodiscard]] std::size_t flushed_frames() const noexcept { return flushed_frames_; }
+  /// Frames ended but not kept: beyond the index limit or over the backlog limit.
+  [[nodiscard]] std::size_t lost_frames() const noexcept { return dropped_frames_ + backlog_dropped_; }
+  /// Bytes of ended, unwritten frames beyond which new frames are dropped (default 64 MiB,
+  /// about two minutes of a fused or-case run).
+  [[nodiscard]] std::size_t backlog_limit() const noexcept { return backlog_limit_; }
+  void set_backlog_limit(std::size_t bytes) noexcept { backlog_limit_ = bytes; }
   [[nodiscard]] const std::filesystem::path& path() const noexcept { return path_; }
 
  private:
@@ -92,6 +101,8 @@ class SequenceWriter {
   std::size_t frames_ = 0, flushed_frames_ = 0;
   std::size_t dimsize_frames_ = 0;  ///< the N last written into the DimSize line
   std::size_t dropped_frames_ = 0;  ///< frames ended beyond `kMaxSequenceFrameIndex`, not kept
+  std::size_t backlog_dropped_ = 0, backlog_reported_ = 0;  ///< frames dropped over the backlog limit
+  std::size_t backlog_limit_ = std::size_t{64} << 20;
   long long data_end_ = 0;          ///< file offset where the next frames go (the trailer's start)
   long long dimsize_at_ = 0;        ///< file offset of N in the DimSize line
   bool open_frame_ = false;
