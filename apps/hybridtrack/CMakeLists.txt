@@ -22,6 +22,7 @@ add_executable(hybridtrack
   cmd_simulate.cpp
   json_output.cpp
   main.cpp
+  process_memory.cpp
   run_devices.cpp
   run_setup.cpp
   session_feed.cpp

@@ -4,13 +4,19 @@
 // recording (`run --record`) is re-run with its scenario's tools and the calibration and
 // fusion settings given now (`--calibration`, `--mode`, `--config`), and the poses served
 // now are compared with those recorded: the same settings give the same poses and statuses.
-// A PLUS file recorded by other software is imported as optical-only tracking.
+// A PLUS file recorded by other software is imported as optical-only tracking. `--repeat N`
+// plays the recording N times back to back, each pass's times shifted past the last one's
+// end (plus a second without samples), so that a 600 s recording soaks the engine, the
+// server and the recorder for N times as long; the summary gives each pass's Ok share and
+// the process's memory at the start, after the first pass and at the end.
 #include <fmt/core.h>
+#include <malloc.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -20,6 +26,7 @@
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/io/recording.hpp"
 #include "json_output.hpp"
+#include "process_memory.hpp"
 #include "run_setup.hpp"
 #include "session_feed.hpp"
 #include "session_outputs.hpp"
@@ -38,7 +45,12 @@ struct ReplayArgs {
   std::optional<std::string> record;
   std::optional<std::string> summary_json;
   double optical_rms_mm = 0.25;
+  unsigned repeat = 1;
 };
+
+/// Gap between repeated passes without samples (s): the tools jump back to where the
+/// recording starts, as after a reconnect.
+constexpr double kRepeatGapS = 1.0;
 
 /// The engine inputs of a replay.
 struct ReplayEngine {
@@ -187,6 +199,9 @@ int run_replay(const ReplayArgs& a) {
     return kExitInputError;
   }
   const io::Recording& recording = *read;
+  // Parsing the text took several times the recording's size in small blocks; give them back
+  // (glibc keeps freed heap otherwise, and the resident set would stay at the parse's peak).
+  ::malloc_trim(0);
   fmt::print("hybridtrack replay: {}: {} samples, {} recorded pose sets{}\n", a.file, recording.sample_count(),
              recording.pose_set_count(), recording.imported ? " (imported PLUS file: optical only)" : "");
   if (recording.skipped_frames > 0) {
@@ -220,13 +235,38 @@ int run_replay(const ReplayArgs& a) {
   if (!outputs) return outputs.error();
   SessionOutputs& out = **outputs;
 
+  // Host-time span of the recording's samples: pass k's times are shifted by k * period.
+  double t_first = std::numeric_limits<double>::infinity(), t_last = -t_first;
+  for (const io::RecordedEvent& e : recording.events) {
+    for (const Sample& s : e.samples) {
+      if (!std::isfinite(s.time.host_s)) continue;
+      t_first = std::min(t_first, s.time.host_s);
+      t_last = std::max(t_last, s.time.host_s);
+    }
+  }
+  const double period = std::isfinite(t_first) ? t_last - t_first + kRepeatGapS : 0.0;
+  const std::size_t tool_count = setup.tools.size();
+
+  // The first pass's pose sets (compared with the recorded ones) and every pass's Ok counts;
+  // later passes are only counted, so memory does not grow with --repeat.
   std::mutex served_mutex;
   std::vector<std::vector<ToolPose>> served;
   served.reserve(recording.pose_set_count() + 16);
+  std::vector<std::vector<OkCount>> pass_ok(a.repeat, std::vector<OkCount>(tool_count));
+  std::size_t served_sets = 0;
   fusion::Pipeline pipeline(std::move(*engine), 4096, [&](std::span<const ToolPose> poses) {
     {
       std::lock_guard lock(served_mutex);
-      served.emplace_back(poses.begin(), poses.end());
+      ++served_sets;
+      const double t = poses.empty() ? t_first : poses.front().t_s;
+      const double k = period > 0.0 && std::isfinite(t) ? std::floor((t - t_first) / period) : 0.0;
+      const auto pass = static_cast<std::size_t>(std::clamp(k, 0.0, static_cast<double>(a.repeat - 1)));
+      if (pass == 0) served.emplace_back(poses.begin(), poses.end());
+      for (const ToolPose& p : poses) {
+        if (p.tool >= tool_count) continue;
+        ++pass_ok[pass][p.tool].served;
+        if (p.status == TrackingStatus::Ok) ++pass_ok[pass][p.tool].ok;
+      }
     }
     out.on_poses(poses);
   });
@@ -237,17 +277,25 @@ int run_replay(const ReplayArgs& a) {
   stop_signal.emplace();
   PacedFeed feed(pipeline, a.speed, /*from_first=*/true);
   const auto start = feed.start();
+  const std::optional<ProcessMemory> memory_start = process_memory();
+  std::optional<ProcessMemory> memory_after_first;
   std::size_t fed = 0;
-  for (const io::RecordedEvent& e : recording.events) {
-    if (stop_signal->requested()) break;
-    if (e.kind != io::RecordedEvent::Kind::Samples) continue;
-    for (Sample s : e.samples) {
-      // Other software's files say nothing of the accuracy: assume the tracker's (a pose
-      // without an error estimate is never trusted).
-      if (recording.imported && !std::isfinite(s.error_mm)) s.error_mm = a.optical_rms_mm;
-      feed.push(s);
-      ++fed;
+  for (unsigned pass = 0; pass < a.repeat && !stop_signal->requested(); ++pass) {
+    const double shift = pass * period;
+    for (const io::RecordedEvent& e : recording.events) {
+      if (stop_signal->requested()) break;
+      if (e.kind != io::RecordedEvent::Kind::Samples) continue;
+      for (Sample s : e.samples) {
+        // Other software's files say nothing of the accuracy: assume the tracker's (a pose
+        // without an error estimate is never trusted).
+        if (recording.imported && !std::isfinite(s.error_mm)) s.error_mm = a.optical_rms_mm;
+        s.time.host_s += shift;
+        s.time.device_s += shift;
+        feed.push(s);
+        ++fed;
+      }
     }
+    if (pass == 0) memory_after_first = process_memory();
   }
   pipeline.stop();
   const bool recorded = out.stop();
@@ -255,9 +303,11 @@ int run_replay(const ReplayArgs& a) {
   stop_signal.reset();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const fusion::PipelineStats ps = pipeline.stats();
+  const std::optional<ProcessMemory> memory_end = process_memory();
 
   fmt::print("{} after {} of {} samples in {:.2f} s: {} pose sets served, {} samples dropped\n",
-             interrupted ? "interrupted" : "done", fed, recording.sample_count(), wall, served.size(), ps.dropped);
+             interrupted ? "interrupted" : "done", fed, recording.sample_count() * a.repeat, wall, served_sets,
+             ps.dropped);
   nlohmann::json summary;
   summary["file"] = a.file;
   summary["imported"] = recording.imported;
@@ -266,13 +316,14 @@ int run_replay(const ReplayArgs& a) {
   summary["samples"] = fed;
   if (recording.imported) summary["assumed_optical_rms_mm"] = a.optical_rms_mm;
   summary["dropped"] = ps.dropped;
-  summary["served_sets"] = served.size();
+  summary["served_sets"] = served_sets;
+  summary["repeat"] = a.repeat;
   summary["recorded_sets"] = recording.pose_set_count();
   std::vector<std::vector<ToolPose>> then;
   for (const io::RecordedEvent& e : recording.events) {
     if (e.kind == io::RecordedEvent::Kind::Poses) then.push_back(e.poses);
   }
-  const std::vector<OkCount> now_ok = count_ok(served, setup.tools.size());
+  const std::vector<OkCount> now_ok = count_ok(served, setup.tools.size());  // the first pass
   std::vector<OkCount> then_ok = count_ok(then, setup.tools.size());
   if (recording.imported) {  // the file's own statuses, per tool
     for (const io::RecordedEvent& e : recording.events) {
@@ -292,6 +343,29 @@ int run_replay(const ReplayArgs& a) {
                                              {"recorded_ok", then_ok[k].ok},
                                              {"replayed_served", now_ok[k].served},
                                              {"replayed_ok", now_ok[k].ok}};
+  }
+  if (a.repeat > 1) {
+    fmt::print("  Ok share per pass (period {:.1f} s):", period);
+    for (unsigned p = 0; p < a.repeat; ++p) fmt::print(" {}", p + 1);
+    fmt::print("\n");
+    for (std::size_t k = 0; k < tool_count; ++k) {
+      fmt::print("  {:<12}", setup.tools[k].name);
+      nlohmann::json shares = nlohmann::json::array();
+      for (unsigned p = 0; p < a.repeat; ++p) {
+        fmt::print(" {:.2f}%", share(pass_ok[p][k]));
+        shares.push_back(share(pass_ok[p][k]) / 100.0);
+      }
+      fmt::print("\n");
+      summary["tools"][setup.tools[k].name]["ok_share_per_pass"] = shares;
+    }
+  }
+  if (memory_start && memory_after_first && memory_end) {
+    fmt::print("  memory (resident): {:.1f} MiB at the start, {:.1f} after the first pass, {:.1f} at the end; peak {:.1f}\n",
+               memory_start->rss_mib, memory_after_first->rss_mib, memory_end->rss_mib, memory_end->peak_rss_mib);
+    summary["memory"] = {{"rss_start_mib", memory_start->rss_mib},
+                         {"rss_after_first_pass_mib", memory_after_first->rss_mib},
+                         {"rss_end_mib", memory_end->rss_mib},
+                         {"rss_peak_mib", memory_end->peak_rss_mib}};
   }
   if (!then.empty()) {
     const Comparison c = compare(served, then);
@@ -344,6 +418,9 @@ void add_replay_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--optical-rms-mm", args->optical_rms_mm,
                   "Imported PLUS files: the optical tracker's RMS error assumed for poses without one (mm)")
       ->check(positive_number());
+  cmd->add_option("--repeat", args->repeat,
+                  "Play the recording N times back to back (a soak test; the first pass is compared)")
+      ->check(CLI::Range(1u, 100000u));
   cmd->callback([args, &exit_code] { exit_code = run_replay(*args); });
 }
 

@@ -30,6 +30,7 @@
 #include "hybridtrack/io/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "json_output.hpp"
+#include "process_memory.hpp"
 #include "run_devices.hpp"
 #include "run_setup.hpp"
 #include "session_feed.hpp"
@@ -132,6 +133,7 @@ int run_live(const RunArgs& a) {
   const double speed = config.simulation.speed;
   const bool one_stream = config.optical.driver == "sim" && config.em.driver == "sim" && speed == 0.0;
   const auto start = std::chrono::steady_clock::now();
+  const std::optional<ProcessMemory> memory_start = process_memory();
   const auto session_clock = [start, pace = speed > 0.0 ? speed : 1.0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() * pace;
   };
@@ -344,6 +346,7 @@ int run_live(const RunArgs& a) {
   }
   devices.join();
   pipeline.stop();
+  const std::optional<ProcessMemory> memory_end = process_memory();
   const bool recorded = session_out.stop();
   csv_queue.close();
   if (writer.joinable()) writer.join();
@@ -394,6 +397,13 @@ int run_live(const RunArgs& a) {
   summary["dropped"] = ps.dropped;
   summary["latency_p50_us"] = finite_or_null(ps.latency_percentile_us(50.0));
   summary["latency_p99_us"] = finite_or_null(ps.latency_percentile_us(99.0));
+  if (memory_start && memory_end) {
+    fmt::print("  memory (resident): {:.1f} MiB at the start, {:.1f} at the end; peak {:.1f}\n", memory_start->rss_mib,
+               memory_end->rss_mib, memory_end->peak_rss_mib);
+    summary["memory"] = {{"rss_start_mib", memory_start->rss_mib},
+                         {"rss_end_mib", memory_end->rss_mib},
+                         {"rss_peak_mib", memory_end->peak_rss_mib}};
+  }
   fmt::print("  {:<10} {:>9} {:>8} {:>14} {:>13} {:>12} {:>12}\n", "tool", "served", "Ok", "Ok error mean", "Ok error max",
              "Ok > bound", "Ok > limit");
   for (std::size_t k = 0; k < tally.size(); ++k) {

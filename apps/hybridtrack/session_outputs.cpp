@@ -9,6 +9,11 @@
 #include "commands.hpp"
 
 namespace hybridtrack::app {
+namespace {
+/// Entries (samples, poses) after which the recorder flushes even within 0.5 s: about 4 s of
+/// the or-case, 2 MB of text.
+constexpr std::size_t kFlushEntries = 4096;
+}  // namespace
 
 std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
     const io::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
@@ -88,6 +93,7 @@ void SessionOutputs::write_loop() {
   Entry e;
   auto last_flush = clock::now();
   bool failing = false;  // the last flush failed
+  std::size_t since_flush = 0;  // entries taken since the last flush
   const auto count = [&] {
     recorded_frames_.store(recorder_->written_frames());
     record_unwritten_.store(recorder_->frames() - recorder_->written_frames() + recorder_->lost_frames());
@@ -125,7 +131,13 @@ void SessionOutputs::write_loop() {
     } else if (queue_->closed()) {
       break;
     }
-    if (clock::now() - last_flush >= std::chrono::milliseconds(500)) flush();
+    // At least every 0.5 s, and every kFlushEntries entries (faster than real time), so that
+    // the unwritten text (and the buffer that holds it) stays about 2 MB.
+    if (got) ++since_flush;
+    if (since_flush >= kFlushEntries || clock::now() - last_flush >= std::chrono::milliseconds(500)) {
+      flush();
+      since_flush = 0;
+    }
   }
   if (!set.empty()) recorder_->add_pose_set(set);  // a set cut by a drop: keep what came
   if (auto c = recorder_->close(); !c && !write_failed_.exchange(true)) write_error_ = c.error().message;

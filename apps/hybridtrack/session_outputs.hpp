@@ -4,10 +4,11 @@
 // time: the server copies each pose set into its own queue; the recorder's writer thread
 // takes samples and pose sets from a bounded queue (lossless, waiting, when the session runs
 // as fast as possible; drop-oldest and counted in real time) and flushes the file at least
-// every 0.5 s, so a killed process loses at most the last second. When writes fail (a full
-// disk) tracking and serving go on: the failure is printed at once, the unwritten frames wait
-// in memory (up to the writer's backlog limit, then new ones are dropped and counted), every
-// flush retries, and the summary says how many frames the file holds.
+// every 0.5 s (and every 4,096 entries), so a killed process loses at most the last
+// second. When writes fail (a full disk) tracking and serving go on: the failure is printed
+// at once, the unwritten frames wait in memory (up to the writer's backlog limit, then new
+// ones are dropped and counted), every flush retries, and the summary says how many frames
+// the file holds.
 
 #include <atomic>
 #include <cstdint>

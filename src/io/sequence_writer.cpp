@@ -112,6 +112,7 @@ SequenceWriter::SequenceWriter(SequenceWriter&& other) noexcept
       backlog_dropped_(std::exchange(other.backlog_dropped_, 0)),
       backlog_reported_(std::exchange(other.backlog_reported_, 0)),
       backlog_limit_(other.backlog_limit_),
+      writes_failing_(std::exchange(other.writes_failing_, false)),
       data_end_(std::exchange(other.data_end_, 0)),
       dimsize_at_(std::exchange(other.dimsize_at_, 0)),
       open_frame_(std::exchange(other.open_frame_, false)) {
@@ -135,6 +136,7 @@ SequenceWriter& SequenceWriter::operator=(SequenceWriter&& other) noexcept {
     backlog_dropped_ = std::exchange(other.backlog_dropped_, 0);
     backlog_reported_ = std::exchange(other.backlog_reported_, 0);
     backlog_limit_ = other.backlog_limit_;
+    writes_failing_ = std::exchange(other.writes_failing_, false);
     data_end_ = std::exchange(other.data_end_, 0);
     dimsize_at_ = std::exchange(other.dimsize_at_, 0);
     open_frame_ = std::exchange(other.open_frame_, false);
@@ -196,7 +198,7 @@ void SequenceWriter::end_frame() {
     ++dropped_frames_;
     return;
   }
-  if (pending_end_ > backlog_limit_) {
+  if (writes_failing_ && pending_end_ > backlog_limit_) {
     pending_.resize(pending_end_);  // writes keep failing: memory stays bounded
     ++backlog_dropped_;
     return;
@@ -222,6 +224,7 @@ Result<void> SequenceWriter::flush() {
     int err = pwrite_all(fd_, text.substr(kTrailer.size()), data_end_ + static_cast<long long>(kTrailer.size()));
     if (err == 0) err = pwrite_all(fd_, text.substr(0, kTrailer.size()), data_end_);
     pending_.resize(pending_end_);
+    writes_failing_ = err != 0;
     if (err != 0) {
       pending_ += open_text_;
       return fail(ErrorCode::Io, fmt::format("{}: cannot write frames {}..{}: {}", path_.string(), flushed_frames_,

@@ -226,6 +226,52 @@ TEST_F(ServeCli, RecordingReplaysToTheSamePosesAndStatuses) {
   EXPECT_GT(o["status_differs"].get<int>() + o["source_differs"].get<int>(), 0) << o.dump();
 }
 
+TEST_F(ServeCli, ARepeatedReplaySoaksThePipelineWithoutGrowingMemory) {
+  const CliResult rec = run("run --config " + config() + " --no-server --duration 20 --speed 0 --view none --record " +
+                            path("session.igs.mha"));
+  ASSERT_EQ(rec.exit_code, 0) << rec.output;
+  const CliResult soak = run("replay " + path("session.igs.mha") + " --config " + config() +
+                             " --speed 0 --repeat 5 --serve --igtl-port 0 --record " + path("soak.igs.mha") +
+                             " --summary-json " + path("soak.json"));
+  ASSERT_EQ(soak.exit_code, 0) << soak.output;
+  const nlohmann::json s = read_json("soak.json");
+  EXPECT_EQ(s["repeat"], 5);
+  EXPECT_EQ(s["dropped"].get<int>(), 0);
+  // The first pass is the recording again, pose for pose.
+  EXPECT_EQ(s["compared_sets"], s["recorded_sets"]) << s.dump();
+  EXPECT_EQ(s["status_differs"].get<int>(), 0) << s.dump();
+  EXPECT_LT(s["max_position_difference_mm"].get<double>(), 1e-6) << s.dump();
+  // Every pass serves the recording's pose sets. After the jump back to the start (a second
+  // without samples, the stylus elsewhere) the EM-optical residual has changed: the engine
+  // flags registration drift and the stylus is UNCERTAIN for about a second, so passes 2-5
+  // have a lower Ok share than the first, and the same share as each other.
+  EXPECT_EQ(s["served_sets"].get<int>(), 5 * s["recorded_sets"].get<int>()) << s.dump();
+  for (const char* tool : {"Stylus", "Reference"}) {
+    const auto& shares = s["tools"][tool]["ok_share_per_pass"];
+    ASSERT_EQ(shares.size(), 5u) << s.dump();
+    EXPECT_GT(shares[1].get<double>(), shares[0].get<double>() - 0.08) << tool;
+    for (std::size_t p = 2; p < 5; ++p) {
+      EXPECT_NEAR(shares[p].get<double>(), shares[1].get<double>(), 0.005) << tool << " pass " << p + 1;
+    }
+  }
+  // The new recording holds all five passes, in time order.
+  auto again = hybridtrack::io::read_recording(path("soak.igs.mha"));
+  ASSERT_TRUE(again) << again.error().message;
+  EXPECT_EQ(again->pose_set_count(), s["served_sets"].get<std::size_t>());
+  double last = -1.0;
+  std::size_t backwards = 0;
+  for (const auto& e : again->events) {
+    if (e.t_s < last - 0.1) ++backwards;
+    last = e.t_s;
+  }
+  EXPECT_EQ(backwards, 0u);
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  // Memory is flat once warm (sanitizers keep freed memory in quarantine: not measured there).
+  const double growth = s["memory"]["rss_end_mib"].get<double>() - s["memory"]["rss_after_first_pass_mib"].get<double>();
+  EXPECT_LT(growth, 4.0) << s["memory"].dump();
+#endif
+}
+
 TEST_F(ServeCli, KillDuringRecordingLeavesALoadableFile) {
   Background live({"run", "--config", config(), "--no-server", "--view", "lines", "--record", path("killed.igs.mha")},
                   path("run.log"));

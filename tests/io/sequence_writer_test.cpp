@@ -364,10 +364,16 @@ TEST(SequenceWriter, WhileWritesFailTheBacklogIsBoundedAndTheDroppedFramesAreCou
     writer.add_field("Padding", std::string(60, 'x'));  // 113 bytes a frame (index below 10000)
     writer.end_frame();
   };
-  const auto size = std::filesystem::file_size(path);
+  // While writes succeed the limit does not apply: a flush may carry more (a run as fast as
+  // possible ends more than 64 MiB of frames in 0.5 s).
   std::size_t next = 0;
+  for (int k = 0; k < 30; ++k) add(next++);
+  EXPECT_EQ(writer.lost_frames(), 0u);
+  ASSERT_TRUE(writer.flush().has_value());
+  EXPECT_EQ(writer.flushed_frames(), 30u);
+  const auto size = std::filesystem::file_size(path);
   {
-    const FileSizeLimit limit(size);  // the disk is full from the start
+    const FileSizeLimit limit(size);  // the disk is full from here
     ASSERT_TRUE(limit.ok());
     for (int flush = 0; flush < 5; ++flush) {
       for (int k = 0; k < 10; ++k) add(next++);
@@ -377,8 +383,8 @@ TEST(SequenceWriter, WhileWritesFailTheBacklogIsBoundedAndTheDroppedFramesAreCou
     }
     // Frames are kept while at most 2000 bytes wait: 18 (the 18th brings 17 * 113 = 1921 to
     // 2034); the 32 ended after them were dropped.
-    EXPECT_EQ(writer.flushed_frames(), 0u);
-    EXPECT_EQ(writer.frames(), 18u);
+    EXPECT_EQ(writer.flushed_frames(), 30u);
+    EXPECT_EQ(writer.frames(), 48u);
     EXPECT_EQ(writer.lost_frames(), 32u);
   }
   // Space comes back: the kept frames are written, the drop is reported once, with its count.
@@ -387,14 +393,14 @@ TEST(SequenceWriter, WhileWritesFailTheBacklogIsBoundedAndTheDroppedFramesAreCou
   ASSERT_FALSE(reported.has_value());
   EXPECT_EQ(reported.error().code, ErrorCode::Io);
   EXPECT_THAT(reported.error().message,
-              HasSubstr(fmt::format("{}: {} frames were not kept while writes failed", path.string(), 50 - kept)));
+              HasSubstr(fmt::format("{}: 32 frames were not kept while writes failed", path.string())));
   EXPECT_EQ(writer.flushed_frames(), kept);
   add(next++);
   ASSERT_TRUE(writer.flush().has_value());
   const SequenceFile file = read_ok(path);
   ASSERT_EQ(file.frames.size(), kept + 1);
   for (std::size_t i = 0; i < file.frames.size(); ++i) EXPECT_EQ(file.frames[i].index, i);  // no gap in the indices
-  EXPECT_EQ(file.frames.back().field("Timestamp"), "50");
+  EXPECT_EQ(file.frames.back().field("Timestamp"), "80");  // frames 48..79 were dropped
   EXPECT_EQ(file.frames[kept - 1].field("Timestamp"), std::to_string(kept - 1));
 }
 

@@ -63,9 +63,9 @@ class SequenceWriter {
   /// Ends the open frame (it is written at the next flush). A frame without fields is
   /// dropped (a file cannot hold it) and takes no index; a frame beyond index
   /// `kMaxSequenceFrameIndex` is dropped too (readers refuse such indices) and reported by
-  /// `flush`, and so is a frame ended while more than `backlog_limit()` bytes of ended frames
-  /// wait unwritten (writes keep failing: a full disk), so that memory stays bounded. Without
-  /// an open frame, nothing happens.
+  /// `flush`, and so is a frame ended after a failed flush while more than `backlog_limit()`
+  /// bytes of ended frames wait unwritten (writes keep failing: a full disk), so that memory
+  /// stays bounded. Without an open frame, nothing happens.
   void end_frame();
 
   /// Writes the frames ended since the last flush to the file (no fsync); an open frame stays
@@ -82,8 +82,8 @@ class SequenceWriter {
   [[nodiscard]] std::size_t flushed_frames() const noexcept { return flushed_frames_; }
   /// Frames ended but not kept: beyond the index limit or over the backlog limit.
   [[nodiscard]] std::size_t lost_frames() const noexcept { return dropped_frames_ + backlog_dropped_; }
-  /// Bytes of ended, unwritten frames beyond which new frames are dropped (default 64 MiB,
-  /// about two minutes of a fused or-case run).
+  /// Bytes of ended, unwritten frames beyond which new frames are dropped while writes fail
+  /// (default 64 MiB, about two minutes of a fused or-case run).
   [[nodiscard]] std::size_t backlog_limit() const noexcept { return backlog_limit_; }
   void set_backlog_limit(std::size_t bytes) noexcept { backlog_limit_ = bytes; }
   [[nodiscard]] const std::filesystem::path& path() const noexcept { return path_; }
@@ -103,6 +103,7 @@ class SequenceWriter {
   std::size_t dropped_frames_ = 0;  ///< frames ended beyond `kMaxSequenceFrameIndex`, not kept
   std::size_t backlog_dropped_ = 0, backlog_reported_ = 0;  ///< frames dropped over the backlog limit
   std::size_t backlog_limit_ = std::size_t{64} << 20;
+  bool writes_failing_ = false;  ///< the last flush could not write its frames
   long long data_end_ = 0;          ///< file offset where the next frames go (the trailer's start)
   long long dimsize_at_ = 0;        ///< file offset of N in the DimSize line
   bool open_frame_ = false;
