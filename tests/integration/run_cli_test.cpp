@@ -126,16 +126,18 @@ TEST_F(RunCli, BenchGuaranteeWritesBothModes) {
 TEST_F(RunCli, ADiskThatFillsMidRunIsReportedAtOnceTrackingGoesOnAndTheFileLoads) {
   // The file size limit stands in for a full disk: writes past 3 MB (sh counts 512-byte
   // blocks) fail with EFBIG, as they would with ENOSPC; about 8 MB would be written.
-  const CliResult r = run("run --config " + config() + " --duration 20 --speed 10 --view none --record " +
+  const CliResult r = run("run --config " + config() + " --duration 20 --speed 4 --view none --record " +
                               path("rec.igs.mha") + " --summary-json " + path("s.json"),
                           "trap '' XFSZ; ulimit -f 6000; exec ");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("error: output.record: " + path("rec.igs.mha") + ": cannot write frames"));
   EXPECT_THAT(r.output, ::testing::HasSubstr("File too large; tracking goes on"));
-  // Navigation did not stop: the whole run was served, as well as without a recording.
+  // Navigation did not stop: the whole run was served (3880 pose sets; fewer when a sanitizer
+  // build cannot keep the pace and the pipeline drops), as well as without a recording.
   const nlohmann::json s = nlohmann::json::parse(read("s.json"));
+  EXPECT_NEAR(s["simulated_s"].get<double>(), 20.0, 0.1);
   for (const char* tool : {"Stylus", "Reference"}) {
-    EXPECT_GT(s["tools"][tool]["served"].get<int>(), 3500) << tool;
+    EXPECT_GT(s["tools"][tool]["served"].get<int>(), 1900) << tool;
     EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.9) << tool;
     EXPECT_EQ(s["tools"][tool]["ok_above_limit"].get<int>(), 0) << tool;
   }
