@@ -258,7 +258,7 @@ void add_emulate_command(CLI::App& app, int& exit_code) {
       ->check(CLI::Range(0, 65535));
   cmd->add_option("--host", args->host, "Address to listen on with --tcp")->default_val("127.0.0.1");
   cmd->add_option("--fault", args->faults,
-                  "Inject KIND[:N]@T at T s: drop-bytes:N, bad-crc:N (NDI), stall:MS, unplug:MS (repeatable)");
+                  "Inject KIND[:N]@T at T s: drop-bytes:N, bad-crc:N (NDI), garbage:N, stall:MS, unplug:MS (repeatable)");
   cmd->add_option("--duration", args->duration_s, "Stop after S seconds")->check(positive_number());
   cmd->add_option("--epoch", args->epoch_s,
                   "UTC time (s) that is scene time 0, to share one scene clock between emulators (default: now)");

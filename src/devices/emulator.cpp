@@ -10,11 +10,12 @@ namespace hybridtrack::devices {
 
 namespace {
 
-constexpr std::array<std::pair<EmulatorFaultKind, std::string_view>, 4> kNames{{
+constexpr std::array<std::pair<EmulatorFaultKind, std::string_view>, 5> kNames{{
     {EmulatorFaultKind::DropBytes, "drop-bytes"},
     {EmulatorFaultKind::BadCrc, "bad-crc"},
     {EmulatorFaultKind::Stall, "stall"},
     {EmulatorFaultKind::Unplug, "unplug"},
+    {EmulatorFaultKind::Garbage, "garbage"},
 }};
 
 }  // namespace
@@ -24,6 +25,16 @@ std::string_view to_string(EmulatorFaultKind kind) noexcept {
     if (k == kind) return name;
   }
   return "unknown";
+}
+
+void append_line_noise(std::string& out, std::size_t count, std::uint64_t& state) {
+  if (state == 0) state = 0x9E3779B97F4A7C15ull;
+  for (std::size_t i = 0; i < count; ++i) {
+    state ^= state << 13;
+    state ^= state >> 7;
+    state ^= state << 17;
+    out.push_back(static_cast<char>(state >> 56));
+  }
 }
 
 Result<EmulatorFault> parse_emulator_fault(std::string_view text) {
@@ -39,7 +50,7 @@ Result<EmulatorFault> parse_emulator_fault(std::string_view text) {
   }
   if (!known) {
     return fail(ErrorCode::InvalidArgument,
-                fmt::format("fault '{}': unknown kind '{}' (drop-bytes, bad-crc, stall, unplug)", text, name));
+                fmt::format("fault '{}': unknown kind '{}' (drop-bytes, bad-crc, stall, unplug, garbage)", text, name));
   }
   if (colon == std::string_view::npos) return fault;
   const std::string_view number = text.substr(colon + 1);

@@ -494,8 +494,14 @@ void FobEmulator::send_set(Transport& transport, double t_s, bool streaming) {
 void FobEmulator::send(Transport& transport, std::span<const std::uint8_t> bytes, bool record) {
   std::size_t keep = 0;  // bytes sent before the dropped run
   std::size_t drop = 0;
+  noise_.clear();
   {
     const std::lock_guard lock(mutex_);
+    if (record && garbage_pending_ > 0) {
+      append_line_noise(noise_, garbage_pending_, noise_state_);
+      counts_.common.garbage_bytes += garbage_pending_;
+      garbage_pending_ = 0;
+    }
     if (record && drop_pending_ > 0) {
       if (drop_armed_) {
         keep = 1;  // the phasing byte goes out, the loss is inside the record
@@ -516,6 +522,7 @@ void FobEmulator::send(Transport& transport, std::span<const std::uint8_t> bytes
       lost += part.size();
     }
   };
+  write({reinterpret_cast<const std::uint8_t*>(noise_.data()), noise_.size()});
   write(bytes.first(keep));
   write(bytes.subspan(keep + drop));
   const std::lock_guard lock(mutex_);
@@ -530,6 +537,10 @@ Result<void> FobEmulator::inject(const EmulatorFault& fault) {
       if (fault.count == 0) return fail(ErrorCode::InvalidArgument, "FOB emulator: drop-bytes of 0 bytes");
       drop_pending_ += fault.count;
       drop_armed_ = true;
+      return {};
+    case EmulatorFaultKind::Garbage:
+      if (fault.count == 0) return fail(ErrorCode::InvalidArgument, "FOB emulator: garbage of 0 bytes");
+      garbage_pending_ += fault.count;
       return {};
     case EmulatorFaultKind::BadCrc:
       return fail(ErrorCode::InvalidArgument,

@@ -419,7 +419,6 @@ std::string NdiEmulator::respond_to_break() {
 
 Result<void> NdiEmulator::send(Transport& transport, std::string reply) {
   if (reply.empty()) return {};
-  std::size_t drop = 0;
   {
     std::lock_guard lock(fault_mutex_);
     if (bad_crc_left_ > 0) {
@@ -432,13 +431,22 @@ Result<void> NdiEmulator::send(Transport& transport, std::string reply) {
         digit = digit == '0' ? '1' : '0';
       }
     }
-    drop = std::min(drop_left_, reply.size());
+    const std::size_t drop = std::min(drop_left_, reply.size());
     drop_left_ -= drop;
     counts_.bytes_dropped += drop;
-    counts_.bytes_sent += reply.size() - drop;
+    reply.erase(0, drop);
+    if (garbage_left_ > 0) {  // line noise, then the reply
+      std::string noisy;
+      noisy.reserve(garbage_left_ + reply.size());
+      append_line_noise(noisy, garbage_left_, noise_state_);
+      noisy += reply;
+      reply = std::move(noisy);
+      counts_.garbage_bytes += garbage_left_;
+      garbage_left_ = 0;
+    }
+    counts_.bytes_sent += reply.size();
   }
-  const std::string_view rest = std::string_view(reply).substr(drop);
-  return transport.write({reinterpret_cast<const std::uint8_t*>(rest.data()), rest.size()});
+  return transport.write({reinterpret_cast<const std::uint8_t*>(reply.data()), reply.size()});
 }
 
 Result<void> NdiEmulator::serve(Transport& transport, const std::atomic<bool>& stop) {
@@ -520,11 +528,14 @@ Result<void> NdiEmulator::inject(const EmulatorFault& fault) {
   switch (fault.kind) {
     case EmulatorFaultKind::DropBytes:
     case EmulatorFaultKind::BadCrc:
+    case EmulatorFaultKind::Garbage:
       if (fault.count == 0) {
         return fail(ErrorCode::InvalidArgument,
                     fmt::format("NDI emulator: fault '{}' needs a count > 0, not 0", to_string(fault.kind)));
       }
-      (fault.kind == EmulatorFaultKind::DropBytes ? drop_left_ : bad_crc_left_) += fault.count;
+      (fault.kind == EmulatorFaultKind::DropBytes ? drop_left_
+       : fault.kind == EmulatorFaultKind::BadCrc  ? bad_crc_left_
+                                                  : garbage_left_) += fault.count;
       return {};
     case EmulatorFaultKind::Stall:
     case EmulatorFaultKind::Unplug:

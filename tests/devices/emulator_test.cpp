@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdint>
+#include <string>
+
 namespace hybridtrack::devices {
 namespace {
 
@@ -25,8 +28,12 @@ TEST(EmulatorFault, ParsesEveryKindWithAndWithoutItsNumber) {
   ASSERT_TRUE(unplug);
   EXPECT_EQ(unplug->kind, EmulatorFaultKind::Unplug);
   EXPECT_EQ(unplug->duration, std::chrono::milliseconds(1000));
-  for (const auto kind :
-       {EmulatorFaultKind::DropBytes, EmulatorFaultKind::BadCrc, EmulatorFaultKind::Stall, EmulatorFaultKind::Unplug}) {
+  auto garbage = parse_emulator_fault("garbage:300");
+  ASSERT_TRUE(garbage);
+  EXPECT_EQ(garbage->kind, EmulatorFaultKind::Garbage);
+  EXPECT_EQ(garbage->count, 300u);
+  for (const auto kind : {EmulatorFaultKind::DropBytes, EmulatorFaultKind::BadCrc, EmulatorFaultKind::Stall,
+                          EmulatorFaultKind::Unplug, EmulatorFaultKind::Garbage}) {
     auto back = parse_emulator_fault(to_string(kind));
     ASSERT_TRUE(back);
     EXPECT_EQ(back->kind, kind);
@@ -40,6 +47,25 @@ TEST(EmulatorFault, RefusesBadTextNamingIt) {
     EXPECT_EQ(f.error().code, ErrorCode::InvalidArgument);
     EXPECT_NE(f.error().message.find(std::string("'") + text + "'"), std::string::npos) << f.error().message;
   }
+}
+
+TEST(LineNoise, IsRepeatableFromItsStateAndHoldsEveryKindOfByte) {
+  std::uint64_t a = 0, b = 0;
+  std::string x, y;
+  append_line_noise(x, 4096, a);
+  append_line_noise(y, 4096, b);
+  EXPECT_EQ(x, y);
+  EXPECT_EQ(a, b);
+  std::string z;
+  append_line_noise(z, 4096, a);  // the state went on: other bytes
+  EXPECT_NE(z, x);
+  // What a driver must survive: CRs (NDI reply ends), 0xA5 (BX start), phasing-bit bytes (FOB).
+  EXPECT_NE(x.find('\r'), std::string::npos);
+  EXPECT_NE(x.find('\xA5'), std::string::npos);
+  std::size_t high = 0;
+  for (const char c : x) high += (static_cast<unsigned char>(c) & 0x80) != 0;
+  EXPECT_GT(high, 1500u);
+  EXPECT_LT(high, 2600u);
 }
 
 }  // namespace

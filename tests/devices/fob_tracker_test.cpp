@@ -646,6 +646,38 @@ TEST(FobTracker, LostBytesMakeOneBirdInvalidInOneFrameAndTheNextFramesOk) {
                           bounds(FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36), true);
 }
 
+TEST(FobTracker, LineNoiseBeforeARecordIsRejectedAndTheFramesAfterItAreOk) {
+  Rig rig(3, kCentre36);
+  rig.serve();
+  auto t = make_tracker(
+      driver_options(rig.pair.slave_path(), 3, FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36));
+  ASSERT_TRUE(t->open());
+  ASSERT_TRUE(t->start());
+  std::vector<Frame> frames = read_frames(*t, 5);
+  ASSERT_TRUE(rig.emulator.inject(EmulatorFault{EmulatorFaultKind::Garbage, 40, milliseconds(0)}));
+  const std::vector<Frame> more = read_frames(*t, 25);
+  frames.insert(frames.end(), more.begin(), more.end());
+  EXPECT_EQ(t->state(), TrackerState::Tracking);
+  ASSERT_TRUE(t->stop());
+  ASSERT_TRUE(rig.served->halt());
+
+  ASSERT_EQ(frames.size(), 30u);
+  std::size_t bad_frames = 0;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (all_ok(frames[i])) continue;
+    ++bad_frames;
+    EXPECT_GE(i, 5u);
+  }
+  // The noise costs at most the frames it reaches into; the last ten are whole again.
+  EXPECT_LE(bad_frames, 3u);
+  for (std::size_t i = 20; i < frames.size(); ++i) EXPECT_TRUE(all_ok(frames[i])) << "frame " << i;
+  EXPECT_EQ(rig.emulator.counts().garbage_bytes, 40u);
+  EXPECT_GT(t->counts().rejected + t->counts().discarded_bytes + t->counts().invalid_records, 0u);  // seen, not taken
+  expect_non_ok_hold_no_pose(frames);
+  (void)check_against_log(frames, rig.log.frames(),
+                          bounds(FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36), true);
+}
+
 TEST(FobTracker, AShortStallGivesMissingFramesThenOkWithoutAFault) {
   Rig rig(1, kCentre36);
   rig.serve();

@@ -601,6 +601,31 @@ TEST(NdiTrackerFaults, DroppedBytesCostAFrameNotTheConnection) {
   EXPECT_EQ(tracker->state(), TrackerState::Tracking);
 }
 
+TEST(NdiTrackerFaults, LineNoiseBeforeARepliesCostsFramesNotTheConnection) {
+  ScriptedSource source(2);
+  PtyRig rig(NdiDeviceKind::Polaris, source);
+  NdiTrackerOptions o = polaris_options(rig.factory());
+  std::unique_ptr<NdiTracker> tracker = make(std::move(o));
+  ASSERT_TRUE(tracker->open().has_value()) << tracker->fault()->message;
+  ASSERT_TRUE(tracker->start().has_value());
+  Checker checker(rig.log(), kNdiPolarisRmsMm, true, kBxTolerance);
+  ASSERT_TRUE(settle(*tracker, checker, 5));
+  // A few bytes, then a burst longer than a BX reply (the noise holds CRs and BX start bytes).
+  for (const std::size_t noise : {7u, 300u}) {
+    SCOPED_TRACE(noise);
+    const NdiTrackerCounts before = tracker->counts();
+    ASSERT_TRUE(rig.emulator().inject({EmulatorFaultKind::Garbage, noise, {}}).has_value());
+    const std::vector<Checker::Read> first = checker.reads(*tracker, 1, milliseconds{200});
+    EXPECT_NE(first[0], Checker::Read::Frame);  // never a pose from the noise
+    EXPECT_NE(first[0], Checker::Read::Fault);
+    EXPECT_TRUE(settle(*tracker, checker, 5, 10));  // then frames again, checked against the emulator's log
+    const NdiTrackerCounts& after = tracker->counts();
+    EXPECT_GT(after.timeouts + after.garbage + after.bad_crc, before.timeouts + before.garbage + before.bad_crc);
+  }
+  EXPECT_EQ(rig.emulator().counts().garbage_bytes, 307u);
+  EXPECT_EQ(tracker->state(), TrackerState::Tracking);
+}
+
 TEST(NdiTrackerFaults, StallBeyondTheSilentLimitFaultsAndReopenRecoversThroughABreak) {
   ScriptedSource source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);

@@ -39,19 +39,24 @@ enum class EmulatorFaultKind : std::uint8_t {
   BadCrc,     ///< NDI: the next `count` replies carry a wrong CRC (FOB: refused, it has none)
   Stall,      ///< the device says nothing (and ignores commands) for `duration`
   Unplug,     ///< as Stall, and afterwards the device is as after power-up (reset, defaults)
+  Garbage,    ///< `count` bytes of line noise go out before the next reply or record
 };
 
-/// "drop-bytes", "bad-crc", "stall", "unplug".
+/// "drop-bytes", "bad-crc", "stall", "unplug", "garbage".
 [[nodiscard]] std::string_view to_string(EmulatorFaultKind kind) noexcept;
+
+/// Line noise for the Garbage fault: `count` bytes from `state` (xorshift; every byte value,
+/// CR and the FOB phasing bit included), advancing it.
+void append_line_noise(std::string& out, std::size_t count, std::uint64_t& state);
 
 struct EmulatorFault {
   EmulatorFaultKind kind = EmulatorFaultKind::DropBytes;
-  std::size_t count = 1;                           ///< DropBytes: bytes; BadCrc: replies
+  std::size_t count = 1;                           ///< DropBytes, Garbage: bytes; BadCrc: replies
   std::chrono::milliseconds duration{1000};        ///< Stall, Unplug
 };
 
 /// Parses "KIND[:N]" as given to `hybridtrack emulate --fault`, where N is a count for
-/// drop-bytes and bad-crc (default 1) and milliseconds for stall and unplug (default 1000):
+/// drop-bytes, bad-crc and garbage (default 1) and milliseconds for stall and unplug (default 1000):
 /// "drop-bytes:5", "bad-crc", "stall:2000". `InvalidArgument` naming the text otherwise.
 [[nodiscard]] Result<EmulatorFault> parse_emulator_fault(std::string_view text);
 
@@ -63,6 +68,7 @@ struct EmulatorCounts {
   std::size_t bytes_sent = 0;
   std::size_t bytes_dropped = 0;    ///< by DropBytes
   std::size_t corrupted_replies = 0;  ///< by BadCrc
+  std::size_t garbage_bytes = 0;    ///< sent by Garbage (also in `bytes_sent`)
   std::size_t resets = 0;           ///< resets (RTS, break, RESET command, unplug)
 };
 

@@ -40,6 +40,8 @@
 ///    UART overrun makes it, which a framer must reject. (Losing the phasing byte itself only
 ///    makes a framer skip the rest, which it does anyway after any loss.)
 ///  - BadCrc: refused (the FOB protocol has no CRC).
+///  - Garbage: `count` bytes of line noise go out before the next data record (bytes with
+///    the phasing bit set among them look like the start of a record).
 ///  - Stall: silent for `duration`; commands and line events (RTS) are ignored.
 ///  - Unplug: as Stall, then power-up defaults.
 
@@ -178,6 +180,9 @@ class FobEmulator {
   FobEmulatorCounts counts_;
   std::size_t drop_pending_ = 0;  ///< bytes still to drop (DropBytes)
   bool drop_armed_ = false;       ///< DropBytes waits for the next record's phasing byte
+  std::size_t garbage_pending_ = 0;  ///< noise bytes to send before the next record (Garbage)
+  std::uint64_t noise_state_ = 0;
+  std::string noise_;                ///< reused buffer for the noise
   Clock::time_point silent_until_{};
   bool unplug_pending_ = false;  ///< power up when the silence ends
 };

@@ -100,8 +100,9 @@ class NdiEmulator {
   /// Arms a fault (thread-safe): DropBytes (the next `count` outgoing bytes are not sent),
   /// BadCrc (the next `count` replies carry a wrong CRC: a text reply's last CRC digit, a BX
   /// frame's body CRC), Stall (no reply, commands and breaks ignored, for `duration`), Unplug
-  /// (as Stall, then power-up; on a serial line RESET is sent at 9600). `InvalidArgument` for a
-  /// zero count or a non-positive duration.
+  /// (as Stall, then power-up; on a serial line RESET is sent at 9600), Garbage (`count` bytes
+  /// of noise before the next reply). `InvalidArgument` for a zero count or a non-positive
+  /// duration.
   [[nodiscard]] Result<void> inject(const EmulatorFault& fault);
 
   /// Makes an enabled handle disabled, as the device does when a wired tool is pulled out during
@@ -169,6 +170,8 @@ class NdiEmulator {
   mutable std::mutex fault_mutex_;  ///< faults, counts and the event log below
   std::size_t drop_left_ = 0;
   std::size_t bad_crc_left_ = 0;
+  std::size_t garbage_left_ = 0;
+  std::uint64_t noise_state_ = 0;  ///< Garbage's line noise
   SteadyClock::time_point silent_until_{};
   bool power_up_after_silence_ = false;
   EmulatorCounts counts_;
