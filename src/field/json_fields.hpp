@@ -164,9 +164,8 @@ inline Result<Pose> pose_at(const json& obj, std::string_view key, std::string_v
   const std::string where = join(path, key);
   auto n = numbers(**m, 16, where);
   if (!n) return std::unexpected(n.error());
-  Eigen::Matrix4d M;
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) M(r, c) = (*n)[static_cast<std::size_t>(4 * r + c)];
+  // Row-major: the 16 numbers in their order.
+  const Eigen::Matrix4d M = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(n->data());
   auto T = Pose::from_matrix(M);
   if (!T) return fail(ErrorCode::Parse, fmt::format("{}: {}", where, T.error().message));
   return *T;

@@ -334,6 +334,7 @@ TEST(OpticalTracker, SameSeedGivesTheSameMeasurements) {
   const auto run = [&](std::uint64_t seed) {
     std::mt19937_64 rng(seed);
     std::vector<Eigen::Vector3d> out;
+    out.reserve(20);
     for (int k = 0; k < 20; ++k)
       out.push_back(tracker.measure(tool, T_opt_tool, 0.0, {}, rng).sample.pose.translation());
     return out;

@@ -3,22 +3,36 @@
 /// test program: the calibration the fusion tests over whole or-case runs correct with.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <cstdlib>
 #include <filesystem>
+#include <string>
 
 #include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 
 namespace hybridtrack::testing {
 
+/// The run's files go to a folder of this process (test programs run side by side under
+/// CTest, and sanitizer builds beside release ones). A failed fit aborts the program: every
+/// caller needs the calibration.
 inline const field::Calibration& or_case_calibration() {
   static const field::Calibration calibration = [] {
     auto scene = sim::load_scenario("or-case");
-    EXPECT_TRUE(scene.has_value());
+    if (!scene) {
+      ADD_FAILURE() << "or-case: " << scene.error().message;
+      std::abort();
+    }
     experiments::ScenarioCalibrationOptions o;
-    o.run_dir = std::filesystem::temp_directory_path() / "hybridtrack-or-case-calibration-run";
+    o.run_dir = std::filesystem::temp_directory_path() /
+                ("hybridtrack-or-case-calibration-run-" + std::to_string(static_cast<long>(::getpid())));
     auto c = experiments::calibrate_scenario(*scene, o);
     std::filesystem::remove_all(o.run_dir);
-    EXPECT_TRUE(c.has_value()) << c.error().message;
+    if (!c) {
+      ADD_FAILURE() << c.error().message;
+      std::abort();
+    }
     return c->calibration;
   }();
   return calibration;
