@@ -118,6 +118,7 @@ class Readers {
   }
   void loop() {
     std::vector<pollfd> fds;
+    fds.reserve(clients_.size());
     for (const Client& c : clients_) fds.push_back(pollfd{c.fd, POLLIN, 0});
     while (!stop_.load()) {
       if (::poll(fds.data(), fds.size(), 50) <= 0) continue;

@@ -262,6 +262,7 @@ Result<void> finish_field(const ExperimentContext& c, const std::string& best) {
   const Eigen::Matrix3d R_em_opt = cal->T_opt_em.inverse().rotation().toRotationMatrix();
   if (nodes.empty()) return fail(ErrorCode::NotFound, "field: no grid node in paper-lab-single/pairs.csv");
   std::vector<double> zs;
+  zs.reserve(nodes.size());
   for (const PairRow& n : nodes) zs.push_back(n.true_em.z());
   std::nth_element(zs.begin(), zs.begin() + static_cast<long>(zs.size() / 2), zs.end());
   const double z_mid = zs[zs.size() / 2];

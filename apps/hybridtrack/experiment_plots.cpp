@@ -17,7 +17,7 @@ Result<void> gnuplot(const std::filesystem::path& dir, const std::string& name, 
   for (const std::string kind : {"png", "svg"}) {
     const std::string terminal = kind == "png" ? fmt::format("pngcairo size {},{} noenhanced font ',10'", width, height)
                                                : fmt::format("svg size {},{} noenhanced font ',10'", width, height);
-    const std::filesystem::path image = dir / (name + "." + kind);
+    const std::filesystem::path image = dir / fmt::format("{}.{}", name, kind);
     const std::string cmd = fmt::format("gnuplot -e \"set terminal {}; set output '{}'\" '{}' 2>'{}.log'", terminal,
                                         image.string(), gp.string(), (dir / name).string());
     const int rc = std::system(cmd.c_str());  // our own script, paths of our own output folder

@@ -198,11 +198,10 @@ Result<FobRecordBytes> encode_fob_record(const FobMeasurement& m, const FobRecor
 }
 
 Eigen::Matrix3d fob_rotation_from_angles(const Eigen::Vector3d& angles_deg) {
-  const Eigen::Matrix3d R = (Eigen::AngleAxisd(deg_to_rad(angles_deg.x()), Eigen::Vector3d::UnitZ()) *
-                             Eigen::AngleAxisd(deg_to_rad(angles_deg.y()), Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(deg_to_rad(angles_deg.z()), Eigen::Vector3d::UnitX()))
-                                .toRotationMatrix();
-  return R;
+  return (Eigen::AngleAxisd(deg_to_rad(angles_deg.x()), Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(deg_to_rad(angles_deg.y()), Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(deg_to_rad(angles_deg.z()), Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
 }
 
 Eigen::Vector3d fob_angles_from_rotation(const Eigen::Matrix3d& R) {

@@ -58,7 +58,8 @@ bool crc_style_and_wrong(std::string_view line) {
   if (line.size() - colon - 1 < 4) return true;
   const std::string_view crc_text = line.substr(line.size() - 4);
   if (!is_hex(crc_text)) return true;
-  return *detail::parse_hex(crc_text) != ndi_crc16(line.substr(0, line.size() - 4));
+  const std::optional<std::uint32_t> crc = detail::parse_hex(crc_text);
+  return !crc || *crc != ndi_crc16(line.substr(0, line.size() - 4));
 }
 
 }  // namespace
@@ -212,8 +213,10 @@ std::string NdiEmulator::comm_reply(const NdiCommand& command) {
 std::string NdiEmulator::phsr_reply(const NdiCommand& command) {
   std::uint32_t option = 0;
   if (!command.parameters.empty()) {
-    if (command.parameters.size() != 2 || !is_hex(command.parameters)) return error_reply(kWrongParameterCount);
-    option = *detail::parse_hex(command.parameters);
+    const std::optional<std::uint32_t> parsed =
+        command.parameters.size() == 2 ? detail::parse_hex(command.parameters) : std::nullopt;
+    if (!parsed) return error_reply(kWrongParameterCount);
+    option = *parsed;
   }
   if (option > 4) return error_reply(kOutOfRange);
   std::string entries;
@@ -403,7 +406,7 @@ std::string NdiEmulator::tracking_reply(const NdiCommand& command, bool binary) 
 std::string NdiEmulator::respond(std::string_view line) {
   std::lock_guard lock(state_mutex_);
   std::string reply = process(line);
-  if (pending_baud_) device_baud_ = *std::exchange(pending_baud_, std::nullopt);
+  if (const std::optional<int> baud = std::exchange(pending_baud_, std::nullopt)) device_baud_ = *baud;
   return reply;
 }
 

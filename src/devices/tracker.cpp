@@ -93,7 +93,7 @@ Result<void> Tracker::read(std::vector<Sample>& out, std::chrono::milliseconds t
   out.clear();
   if (state_ == TrackerState::Faulted) {
     fill(out, TrackingStatus::Invalid, now());
-    return std::unexpected(*fault_);
+    return std::unexpected(fault_ ? *fault_ : Error{ErrorCode::Io, fmt::format("tracker '{}': faulted", options_.name)});
   }
   if (state_ != TrackerState::Tracking) return refuse("read", "start it first");
   Result<bool> got = do_read(out, timeout);

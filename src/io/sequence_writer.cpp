@@ -24,7 +24,7 @@ constexpr std::string_view kDimSizeStart = "DimSize = 0 0 ";
 /// than `kMaxSequenceFrameIndex + 1` needs.
 constexpr std::size_t kCountWidth = 10;
 /// Initial capacity of the frame text buffer (grows to the largest flush, then stays).
-constexpr std::size_t kInitialBuffer = 64 * 1024;
+constexpr std::size_t kInitialBuffer = std::size_t{64} * 1024;
 
 std::string describe(int err) {
   return std::error_code(err, std::generic_category()).message();

@@ -143,7 +143,7 @@ Eigen::Vector3d secondary_coil_field(const EmEmitter& emitter, const EmEnvironme
 }
 
 Eigen::Vector3d background_field(const EmEnvironment& environment, const Eigen::Vector3d& p_in_emitter) {
-  const Eigen::Vector3d earth = environment.earth_field;
+  const Eigen::Vector3d& earth = environment.earth_field;
   return earth + induced_field(environment, p_in_emitter, [&earth](const Eigen::Vector3d&) { return earth; });
 }
 

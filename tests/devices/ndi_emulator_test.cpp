@@ -40,7 +40,7 @@ class FixedSource final : public EmulatorSource {
   std::vector<double> times;
 };
 
-Sample sample(TrackingStatus status, Eigen::Quaterniond q, Eigen::Vector3d t, double quality) {
+Sample sample(TrackingStatus status, const Eigen::Quaterniond& q, const Eigen::Vector3d& t, double quality) {
   Sample s;
   s.status = status;
   s.pose = Pose::from_quaternion(q.normalized(), t).value();

@@ -30,7 +30,7 @@ nlohmann::json load(const std::string& name) {
 #define LOAD_OR_SKIP(var, name)                                                                    \
   if (out_dir().empty()) GTEST_SKIP() << "run under CTest (the experiment_suite fixture writes it)"; \
   const nlohmann::json var = load(name);                                                           \
-  ASSERT_TRUE((var).is_object()) << "no or bad " << name << ".json in " << out_dir()
+  ASSERT_TRUE((var).is_object()) << "no or bad " << (name) << ".json in " << out_dir()
 
 double num(const nlohmann::json& j, const std::string& key) {
   EXPECT_TRUE(j.contains(key) && j[key].is_number()) << key << " in " << j.dump();

@@ -46,7 +46,7 @@ class ScenarioRun : public ::testing::Test {
     auto world = SimulatedWorld::create(std::move(*scene));
     EXPECT_TRUE(world) << world.error().message;
     std::random_device rd;
-    const auto dir = std::filesystem::temp_directory_path() / ("hybridtrack-scenario-" + name + std::to_string(rd()));
+    auto dir = std::filesystem::temp_directory_path() / ("hybridtrack-scenario-" + name + std::to_string(rd()));
     SimulationFileOptions options;
     options.out_dir = dir;
     auto summary = write_simulation(*world, options);

@@ -420,6 +420,7 @@ TEST(Trajectory, RandomOrderQueriesMatchALinearScan) {
   std::mt19937_64 rng(2024);
   std::uniform_real_distribution<double> time(0.0, traj.end_time_s() + 2.0);
   std::vector<double> times;
+  times.reserve(5000);
   for (int i = 0; i < 5000; ++i) times.push_back(time(rng));
   for (const TrajectorySegment& s : traj.segments()) {
     times.push_back(s.t_begin_s);

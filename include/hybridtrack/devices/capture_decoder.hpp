@@ -124,6 +124,7 @@ class FobCaptureWalker {
   /// Every EXAMINE VALUE reply that decoded (for `bird`).
   virtual void on_examine(FobParameter /*parameter*/, unsigned /*bird*/, const FobExamineValue& /*value*/,
                           const CaptureEntry& /*entry*/) {}
+  // By value: overrides keep the message (moved). NOLINTNEXTLINE(performance-unnecessary-value-param)
   virtual void on_problem(std::size_t /*line*/, std::string /*message*/) {}
 
  private:
@@ -177,6 +178,7 @@ class NdiCaptureWalker {
   virtual void on_command(const NdiCommand& /*command*/, const CaptureEntry& /*entry*/) {}
   /// Every complete reply whose frame (and CRC) is good.
   virtual void on_reply(const NdiCaptureReply& /*reply*/) {}
+  // By value: overrides keep the message (moved). NOLINTNEXTLINE(performance-unnecessary-value-param)
   virtual void on_problem(std::size_t /*line*/, std::string /*message*/) {}
 
  private:

@@ -52,7 +52,6 @@ inline constexpr std::array<FobRecordFormat, 7> kFobRecordFormats{
 [[nodiscard]] constexpr std::size_t fob_record_words(FobRecordFormat format) noexcept {
   switch (format) {
     case FobRecordFormat::Position:
-      return 3;
     case FobRecordFormat::Angles:
       return 3;
     case FobRecordFormat::Matrix:
