@@ -90,12 +90,13 @@ void NdiCaptureWalker::walk_bytes(std::span<const std::uint8_t> bytes) {
       continue;
     }
     in_garbage = false;
-    if (!*extent) {
+    const std::optional<std::size_t> size = *extent;
+    if (!size) {
       on_problem(at, fmt::format("the capture ends inside a reply ({} bytes)", rest.size()));
       break;
     }
-    reply(rest.first(**extent), nullptr, at, std::nullopt);
-    at += **extent;
+    reply(rest.first(*size), nullptr, at, std::nullopt);
+    at += *size;
   }
   raw_ = false;
 }
@@ -150,7 +151,7 @@ void NdiCaptureWalker::reply(std::span<const std::uint8_t> bytes, const NdiComma
   Result<void> decoded;
   if (name == "BX") {
     if (!r.binary) {
-      on_problem(line, "BX answered by text '" + parsed->body + "'");
+      on_problem(line, fmt::format("BX answered by text '{}'", r.text->body));
       on_reply(r);
       return;
     }

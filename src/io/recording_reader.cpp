@@ -234,7 +234,7 @@ class RecordingDecoder {
       s.device_quality = in.real(base, detail::kQualitySuffix);
       event.samples.push_back(s);
     }
-    if (in.error()) return std::unexpected(*in.error());
+    if (const auto& e = in.error()) return std::unexpected(*e);
     return event;
   }
 
@@ -265,7 +265,7 @@ class RecordingDecoder {
       p.t_s = in.has(base, detail::kTimeSuffix) ? in.real(base, detail::kTimeSuffix) : event.t_s;
       event.poses.push_back(p);
     }
-    if (in.error()) return std::unexpected(*in.error());
+    if (const auto& e = in.error()) return std::unexpected(*e);
     return event;
   }
 
@@ -286,8 +286,8 @@ class RecordingDecoder {
       const auto at = rest.find(kSensor);
       const auto d = at == std::string_view::npos ? std::nullopt : parse_unsigned<std::uint32_t>(rest.substr(0, at));
       const auto s = d ? parse_unsigned<std::uint32_t>(rest.substr(at + kSensor.size())) : std::nullopt;
-      if (s && *d == device) return *s;
-      if (s) {
+      if (d && s && *d == device) return *s;
+      if (d && s) {
         in.fail_at(field,
                    fmt::format("'{}' names device {}, but the frame is from device {}", quote(base), *d, device));
         return 0;

@@ -12,10 +12,7 @@
 namespace hybridtrack::field {
 namespace {
 
-using testing::dipole_field;
 using testing::Field;
-using testing::kHigh;
-using testing::kLow;
 using testing::make_samples;
 using testing::random_point;
 

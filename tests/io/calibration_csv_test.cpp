@@ -295,7 +295,10 @@ TEST(HandEyePairsCsv, RequiresAllFourteenColumns) {
       header += (header.empty() ? "" : ",") + columns[c];
       row += row.empty() ? "1" : ",1";
     }
-    auto h = hand_eye_pairs_from_table(table(header + "\n" + row + "\n", "handeye.csv"));
+    header += '\n';
+    header += row;
+    header += '\n';
+    auto h = hand_eye_pairs_from_table(table(header, "handeye.csv"));
     ASSERT_FALSE(h) << "without " << columns[drop];
     EXPECT_EQ(h.error().code, ErrorCode::NotFound);
     EXPECT_THAT(h.error().message, HasSubstr("missing column '" + columns[drop] + "'"));
