@@ -45,6 +45,7 @@ Result<void> run_step(const std::string& job, const ExperimentStep& step) {
   std::vector<std::string> words{exe};
   words.insert(words.end(), step.args.begin(), step.args.end());
   std::vector<char*> argv;
+  argv.reserve(words.size() + 1);
   for (std::string& w : words) argv.push_back(w.data());
   argv.push_back(nullptr);
   pid_t pid = 0;

@@ -613,20 +613,35 @@ std::pair<std::vector<Frame>, std::optional<Error>> read_until_fault(FobTracker&
   return {frames, std::nullopt};
 }
 
-TEST(FobTracker, LostBytesMakeOneBirdInvalidInOneFrameAndTheNextFramesOk) {
-  Rig rig(3, kCentre36);
+/// Three birds streaming position/quaternion at 36 in: 5 frames, then `fault`, then `after`
+/// frames; the tracker's state and counts before it stops.
+struct FaultRun {
+  std::vector<Frame> frames;
+  TrackerState state = TrackerState::Closed;
+  FobTrackerCounts counts;
+};
+FaultRun three_birds_around(Rig& rig, const EmulatorFault& fault, std::size_t after) {
+  FaultRun run;
   rig.serve();
   auto t = make_tracker(
       driver_options(rig.pair.slave_path(), 3, FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36));
-  ASSERT_TRUE(t->open());
-  ASSERT_TRUE(t->start());
-  std::vector<Frame> frames = read_frames(*t, 5);
-  ASSERT_TRUE(rig.emulator.inject(EmulatorFault{EmulatorFaultKind::DropBytes, 5, milliseconds(0)}));
-  const std::vector<Frame> more = read_frames(*t, 15);
-  frames.insert(frames.end(), more.begin(), more.end());
-  ASSERT_TRUE(t->stop());
-  ASSERT_TRUE(rig.served->halt());
+  EXPECT_TRUE(t->open());
+  EXPECT_TRUE(t->start());
+  run.frames = read_frames(*t, 5);
+  EXPECT_TRUE(rig.emulator.inject(fault));
+  const std::vector<Frame> more = read_frames(*t, after);
+  run.frames.insert(run.frames.end(), more.begin(), more.end());
+  run.state = t->state();
+  run.counts = t->counts();
+  EXPECT_TRUE(t->stop());
+  EXPECT_TRUE(rig.served->halt());
+  return run;
+}
 
+TEST(FobTracker, LostBytesMakeOneBirdInvalidInOneFrameAndTheNextFramesOk) {
+  Rig rig(3, kCentre36);
+  const FaultRun run = three_birds_around(rig, EmulatorFault{EmulatorFaultKind::DropBytes, 5, milliseconds(0)}, 15);
+  const std::vector<Frame>& frames = run.frames;
   ASSERT_EQ(frames.size(), 20u);
   std::size_t bad_frames = 0;
   for (std::size_t i = 0; i < frames.size(); ++i) {
@@ -639,7 +654,7 @@ TEST(FobTracker, LostBytesMakeOneBirdInvalidInOneFrameAndTheNextFramesOk) {
     EXPECT_EQ(frames[i][2].status, TrackingStatus::Ok);
   }
   EXPECT_EQ(bad_frames, 1u);
-  EXPECT_EQ(t->counts().rejected, 1u);
+  EXPECT_EQ(run.counts.rejected, 1u);
   EXPECT_EQ(rig.emulator.counts().bytes_dropped, 5u);
   expect_non_ok_hold_no_pose(frames);
   (void)check_against_log(frames, rig.log.frames(),
@@ -648,20 +663,10 @@ TEST(FobTracker, LostBytesMakeOneBirdInvalidInOneFrameAndTheNextFramesOk) {
 
 TEST(FobTracker, LineNoiseBeforeARecordIsRejectedAndTheFramesAfterItAreOk) {
   Rig rig(3, kCentre36);
-  rig.serve();
-  auto t = make_tracker(
-      driver_options(rig.pair.slave_path(), 3, FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36));
-  ASSERT_TRUE(t->open());
-  ASSERT_TRUE(t->start());
-  std::vector<Frame> frames = read_frames(*t, 5);
-  ASSERT_TRUE(rig.emulator.inject(EmulatorFault{EmulatorFaultKind::Garbage, 40, milliseconds(0)}));
-  const std::vector<Frame> more = read_frames(*t, 25);
-  frames.insert(frames.end(), more.begin(), more.end());
-  EXPECT_EQ(t->state(), TrackerState::Tracking);
-  ASSERT_TRUE(t->stop());
-  ASSERT_TRUE(rig.served->halt());
-
+  const FaultRun run = three_birds_around(rig, EmulatorFault{EmulatorFaultKind::Garbage, 40, milliseconds(0)}, 25);
+  const std::vector<Frame>& frames = run.frames;
   ASSERT_EQ(frames.size(), 30u);
+  EXPECT_EQ(run.state, TrackerState::Tracking);
   std::size_t bad_frames = 0;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     if (all_ok(frames[i])) continue;
@@ -672,7 +677,7 @@ TEST(FobTracker, LineNoiseBeforeARecordIsRejectedAndTheFramesAfterItAreOk) {
   EXPECT_LE(bad_frames, 3u);
   for (std::size_t i = 20; i < frames.size(); ++i) EXPECT_TRUE(all_ok(frames[i])) << "frame " << i;
   EXPECT_EQ(rig.emulator.counts().garbage_bytes, 40u);
-  EXPECT_GT(t->counts().rejected + t->counts().discarded_bytes + t->counts().invalid_records, 0u);  // seen, not taken
+  EXPECT_GT(run.counts.rejected + run.counts.discarded_bytes + run.counts.invalid_records, 0u);  // seen, not taken
   expect_non_ok_hold_no_pose(frames);
   (void)check_against_log(frames, rig.log.frames(),
                           bounds(FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36), true);

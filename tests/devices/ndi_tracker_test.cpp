@@ -13,8 +13,10 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <initializer_list>
 #include <map>
 #include <mutex>
+#include <numeric>
 #include <set>
 #include <thread>
 
@@ -578,7 +580,9 @@ TEST(NdiTrackerFaults, BadCrcAndErrorRepliesAreCountedAndTooManyInARowFault) {
   EXPECT_GE(rig.emulator().counts().resets, 1u);
 }
 
-TEST(NdiTrackerFaults, DroppedBytesCostAFrameNotTheConnection) {
+/// Injects `kind` once per count into a tracking Polaris: each costs frames (never a pose from
+/// the damaged bytes, never a fault), then frames come again, checked against the emulator.
+void expect_frames_lost_not_the_connection(EmulatorFaultKind kind, std::initializer_list<std::size_t> counts) {
   ScriptedSource source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
@@ -587,10 +591,10 @@ TEST(NdiTrackerFaults, DroppedBytesCostAFrameNotTheConnection) {
   ASSERT_TRUE(tracker->start().has_value());
   Checker checker(rig.log(), kNdiPolarisRmsMm, true, kBxTolerance);
   ASSERT_TRUE(settle(*tracker, checker, 5));
-  for (const std::size_t drop : {3u, 30u}) {  // the header; the header and most of a handle
-    SCOPED_TRACE(drop);
+  for (const std::size_t count : counts) {
+    SCOPED_TRACE(count);
     const NdiTrackerCounts before = tracker->counts();
-    ASSERT_TRUE(rig.emulator().inject({EmulatorFaultKind::DropBytes, drop, {}}).has_value());
+    ASSERT_TRUE(rig.emulator().inject({kind, count, {}}).has_value());
     const std::vector<Checker::Read> first = checker.reads(*tracker, 1, milliseconds{200});
     EXPECT_NE(first[0], Checker::Read::Frame);
     EXPECT_NE(first[0], Checker::Read::Fault);
@@ -598,32 +602,19 @@ TEST(NdiTrackerFaults, DroppedBytesCostAFrameNotTheConnection) {
     const NdiTrackerCounts& after = tracker->counts();
     EXPECT_GT(after.timeouts + after.garbage + after.bad_crc, before.timeouts + before.garbage + before.bad_crc);
   }
+  const EmulatorCounts e = rig.emulator().counts();
+  EXPECT_EQ(kind == EmulatorFaultKind::DropBytes ? e.bytes_dropped : e.garbage_bytes,
+            std::accumulate(counts.begin(), counts.end(), std::size_t{0}));
   EXPECT_EQ(tracker->state(), TrackerState::Tracking);
 }
 
+TEST(NdiTrackerFaults, DroppedBytesCostAFrameNotTheConnection) {
+  expect_frames_lost_not_the_connection(EmulatorFaultKind::DropBytes, {3, 30});  // the header; it and most of a handle
+}
+
 TEST(NdiTrackerFaults, LineNoiseBeforeARepliesCostsFramesNotTheConnection) {
-  ScriptedSource source(2);
-  PtyRig rig(NdiDeviceKind::Polaris, source);
-  NdiTrackerOptions o = polaris_options(rig.factory());
-  std::unique_ptr<NdiTracker> tracker = make(std::move(o));
-  ASSERT_TRUE(tracker->open().has_value()) << tracker->fault()->message;
-  ASSERT_TRUE(tracker->start().has_value());
-  Checker checker(rig.log(), kNdiPolarisRmsMm, true, kBxTolerance);
-  ASSERT_TRUE(settle(*tracker, checker, 5));
   // A few bytes, then a burst longer than a BX reply (the noise holds CRs and BX start bytes).
-  for (const std::size_t noise : {7u, 300u}) {
-    SCOPED_TRACE(noise);
-    const NdiTrackerCounts before = tracker->counts();
-    ASSERT_TRUE(rig.emulator().inject({EmulatorFaultKind::Garbage, noise, {}}).has_value());
-    const std::vector<Checker::Read> first = checker.reads(*tracker, 1, milliseconds{200});
-    EXPECT_NE(first[0], Checker::Read::Frame);  // never a pose from the noise
-    EXPECT_NE(first[0], Checker::Read::Fault);
-    EXPECT_TRUE(settle(*tracker, checker, 5, 10));  // then frames again, checked against the emulator's log
-    const NdiTrackerCounts& after = tracker->counts();
-    EXPECT_GT(after.timeouts + after.garbage + after.bad_crc, before.timeouts + before.garbage + before.bad_crc);
-  }
-  EXPECT_EQ(rig.emulator().counts().garbage_bytes, 307u);
-  EXPECT_EQ(tracker->state(), TrackerState::Tracking);
+  expect_frames_lost_not_the_connection(EmulatorFaultKind::Garbage, {7, 300});
 }
 
 TEST(NdiTrackerFaults, StallBeyondTheSilentLimitFaultsAndReopenRecoversThroughABreak) {
