@@ -13,6 +13,7 @@ namespace hybridtrack::sim {
 
 std::vector<std::string> builtin_scenario_names() {
   std::vector<std::string> names;
+  names.reserve(detail::kEmbeddedScenarios.size());
   for (const auto& s : detail::kEmbeddedScenarios) names.emplace_back(s.name);
   std::sort(names.begin(), names.end());
   return names;
