@@ -87,6 +87,7 @@ void print_report(const experiments::GuaranteeReport& r) {
     fmt::print("  {:<34} {:>14} {:>14}\n", label, a, b);
   };
   std::vector<const experiments::ModeFigures*> m;
+  m.reserve(r.modes.size());
   for (const auto& f : r.modes) m.push_back(&f);
   const auto col = [&](auto get) {
     std::array<std::string, 2> out{"", ""};

@@ -165,6 +165,7 @@ TEST(CombinedDetector, RejectsBadSets) {
   EXPECT_EQ(empty.error().message, "no detectors given: need 1 to 8");
 
   std::vector<std::unique_ptr<Detector>> nine;
+  nine.reserve(9);
   for (int k = 0; k < 9; ++k) nine.push_back(std::make_unique<Scripted>("d"));
   auto too_many = CombinedDetector::create(std::move(nine));
   ASSERT_FALSE(too_many);

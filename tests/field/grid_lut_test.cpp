@@ -120,7 +120,7 @@ TEST(GridLut, PaperEquationsTwoAndThreeTermByTerm) {
   // tracker a distorted one. The reference of eq. (2) is R^T (P_opt - T).
   const Pose T_opt_em = *Pose::from_rotation_vector(Eigen::Vector3d(0.3, -0.2, 1.1), Eigen::Vector3d(400, -150, -1200));
   const Eigen::Matrix3d R = T_opt_em.rotation_matrix();
-  const Eigen::Vector3d T = T_opt_em.translation();
+  const Eigen::Vector3d& T = T_opt_em.translation();
   std::mt19937_64 rng(41);
   GridSpec g;
   std::vector<GeneratedNode> gen;
