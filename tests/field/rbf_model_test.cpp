@@ -15,8 +15,6 @@ namespace {
 
 using testing::dipole_field;
 using testing::Field;
-using testing::kHigh;
-using testing::kLow;
 using testing::make_samples;
 using testing::random_point;
 
