@@ -323,7 +323,7 @@ int run_replay(const ReplayArgs& a) {
   for (const io::RecordedEvent& e : recording.events) {
     if (e.kind == io::RecordedEvent::Kind::Poses) then.push_back(e.poses);
   }
-  const std::vector<OkCount> now_ok = count_ok(served, setup.tools.size());  // the first pass
+  const std::vector<OkCount>& now_ok = pass_ok[0];  // the first pass
   std::vector<OkCount> then_ok = count_ok(then, setup.tools.size());
   if (recording.imported) {  // the file's own statuses, per tool
     for (const io::RecordedEvent& e : recording.events) {
