@@ -95,7 +95,7 @@ void BM_PoseFilterUpdate(benchmark::State& state) {
 BENCHMARK(BM_PoseFilterUpdate);
 
 void BM_ToolEstimatorFusedEm(benchmark::State& state) {
-  constexpr int kEmHz = 150;
+  constexpr std::uint64_t kEmHz = 150;
   constexpr double kEmSigma = 0.3, kOpticalSigma = 0.1, kSigmaRad = 0.003;
   const Eigen::Vector3d bias(1.5, -1.0, 0.5);
   std::mt19937_64 rng(2);
@@ -134,7 +134,8 @@ void BM_ToolEstimatorFusedEm(benchmark::State& state) {
   std::uint64_t k = 0, ok = 0;
   for (auto _ : state) {
     fusion::EmToolMeasurement m = table[k % kTableSize];
-    m.t_s = t0 + static_cast<double>(k / kTableSize) * period_s + (m.t_s - t0);
+    const std::uint64_t pass = k / kTableSize;  // whole periods of the table played so far
+    m.t_s = t0 + static_cast<double>(pass) * period_s + (m.t_s - t0);
     estimator.on_em(m);
     const fusion::ToolPose p = estimator.serve(m.t_s);
     benchmark::DoNotOptimize(p);

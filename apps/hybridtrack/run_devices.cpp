@@ -94,7 +94,7 @@ std::string RunDevice::counts_text() const {
   return {};
 }
 
-std::expected<RunDevices, int> make_run_devices(RunSetup& setup, std::function<double()> clock, double speed,
+std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::function<double()>& clock, double speed,
                                                 double t_end_s) {
   RunDevices out;
   const sim::SimulatedWorld& world = *setup.world;

@@ -48,7 +48,7 @@ struct RunDevices {
 /// Builds the trackers of `setup.config` (not opened). `clock` is the session clock;
 /// `speed` the pace of simulated and replayed devices; `t_end_s` the simulated devices' end.
 /// Errors are printed naming the configuration key; the caller returns the code.
-[[nodiscard]] std::expected<RunDevices, int> make_run_devices(RunSetup& setup, std::function<double()> clock,
+[[nodiscard]] std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::function<double()>& clock,
                                                               double speed, double t_end_s);
 
 }  // namespace hybridtrack::app

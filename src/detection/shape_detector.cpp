@@ -254,7 +254,7 @@ Decision ShapeDetector::evaluate(const BodySnapshot& snapshot) {
         const double s_rad = deg_to_rad(options_.noise.orientation_sigma_deg(s.range_mm));
         const Eigen::Matrix3d cov = s_rad * s_rad * Eigen::Matrix3d::Identity() + C;
         if (residual.angle() > 0.0) {
-          const Eigen::Vector3d u = residual.axis();
+          const Eigen::Vector3d& u = residual.axis();
           threshold_deg = rad_to_deg(std::sqrt(q_ori / u.dot(cov.inverse() * u)));
         } else {
           threshold_deg = rad_to_deg(std::sqrt(q_ori * cov.trace() / 3.0));

@@ -68,9 +68,9 @@ ClosedForm closed_form(std::span<const Pose> A, std::span<const Pose> B, const I
     const Eigen::Matrix3d Ra = A[i].rotation_matrix();
     const Eigen::Matrix3d Rb = B[i].rotation_matrix();
     Eigen::Matrix<double, 9, 18> M = Eigen::Matrix<double, 9, 18>::Zero();
-    for (int c = 0; c < 3; ++c) {
+    for (Eigen::Index c = 0; c < 3; ++c) {
       M.block<3, 3>(3 * c, 3 * c) = Ra;  // I (x) R_A: vec(R_A R_X) column by column
-      for (int k = 0; k < 3; ++k) {
+      for (Eigen::Index k = 0; k < 3; ++k) {
         // (R_B^T (x) I): block (c, k) is R_B^T(c, k) I = R_B(k, c) I.
         M.block<3, 3>(3 * c, 9 + 3 * k) = -Rb(k, c) * Eigen::Matrix3d::Identity();
       }

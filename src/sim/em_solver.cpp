@@ -33,7 +33,7 @@ Eigen::Matrix3d model_field(const Eigen::Vector3d& p, double K) {
 /// S_model = R^T M(p) and, if `J` is given, its Jacobian w.r.t. (dp, d theta) with the right
 /// perturbation R exp([d theta]x): dS/dp_k = R^T dM/dp_k, dS/d theta_k = -[e_k]x S.
 Eigen::Matrix3d evaluate(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, double K, Jacobian* J) {
-  const Eigen::Matrix3d S = R.transpose() * model_field(p, K);
+  Eigen::Matrix3d S = R.transpose() * model_field(p, K);
   if (J == nullptr) return S;
   const double r2 = p.squaredNorm();
   const double r = std::sqrt(r2);

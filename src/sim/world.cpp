@@ -36,7 +36,7 @@ Occluder place(const Occluder& shape, const Pose& T_opt_occluder) {
 
 SimulatedWorld::SimulatedWorld(Scene scene, OpticalTracker optical)
     : scene_(std::move(scene)),
-      optical_(std::move(optical)),
+      optical_(optical),
       em_rng_(scene_.seed * 2654435761u + 17u),
       optical_rng_(scene_.seed * 2246822519u + 29u) {}
 
@@ -53,7 +53,7 @@ Result<SimulatedWorld> SimulatedWorld::create(Scene scene) {
   }
   auto optical = OpticalTracker::create(scene.optical);
   if (!optical) return std::unexpected(optical.error().with_context("optical"));
-  SimulatedWorld world(std::move(scene), std::move(*optical));
+  SimulatedWorld world(std::move(scene), *optical);
   const Scene& s = world.scene_;
 
   world.emitter_.coil_matrix = coil_matrix_with_errors(s.em.coil_gain_error, s.em.coil_tilt_rad);

@@ -48,6 +48,7 @@ double clean_quality(std::mt19937_64& rng, double range_mm) {
 std::vector<SensorReading> clean_snapshot(std::mt19937_64& rng) {
   std::uniform_real_distribution<double> range(150.0, 450.0);
   std::vector<SensorReading> out;
+  out.reserve(2);
   for (int i = 0; i < 2; ++i) out.push_back(reading(true, clean_quality(rng, range(rng))));
   return out;
 }

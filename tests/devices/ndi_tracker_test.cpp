@@ -145,7 +145,7 @@ class TcpRig {
 
 Bytes rom(std::size_t size, std::uint8_t seed) {
   Bytes out(size);
-  for (std::size_t k = 0; k < size; ++k) out[k] = static_cast<std::uint8_t>(seed * 31 + 5 * k);
+  for (std::size_t k = 0; k < size; ++k) out[k] = static_cast<std::uint8_t>(std::size_t{seed} * 31 + 5 * k);
   return out;
 }
 

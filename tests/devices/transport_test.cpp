@@ -239,7 +239,7 @@ TEST(TcpTransport, WriteToAClosedPeerFailsWithoutSigpipe) {
   ASSERT_TRUE(server && *server != nullptr);
   (*server)->close();
 
-  const std::vector<std::uint8_t> chunk(64 * 1024, 0x5A);
+  const std::vector<std::uint8_t> chunk(std::size_t{64} * 1024, 0x5A);
   Result<void> w;
   for (int i = 0; i < 100 && w; ++i) w = (*client)->write(chunk);  // the reset arrives after a write or two
   ASSERT_FALSE(w);

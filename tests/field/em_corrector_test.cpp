@@ -56,7 +56,7 @@ struct GridRecording {
 
 GridRecording record_grid(bool with_orientation) {
   const Eigen::Matrix3d R = kT_opt_em.rotation_matrix();
-  const Eigen::Vector3d T = kT_opt_em.translation();
+  const Eigen::Vector3d& T = kT_opt_em.translation();
   std::mt19937_64 rng(9001);
   std::uniform_real_distribution<double> angle(-2.0, 2.0);
   GridRecording g;
@@ -108,7 +108,7 @@ TEST(EmCorrector, LookupTableHoldsEquationTwoTermByTerm) {
   ASSERT_TRUE(lut) << lut.error().message;
   ASSERT_EQ(lut->node_count(), 125u);
   const Eigen::Matrix3d R = kT_opt_em.rotation_matrix();
-  const Eigen::Vector3d T = kT_opt_em.translation();
+  const Eigen::Vector3d& T = kT_opt_em.translation();
   double largest = 0.0;
   for (std::size_t k = 0; k < 5; ++k) {
     for (std::size_t j = 0; j < 5; ++j) {
@@ -132,7 +132,7 @@ TEST(EmCorrector, ReadingsNearNodesFollowEquationThreeWithTheNearestNode) {
   // The margin covers the readings beyond the outer nodes.
   const EmCorrector corrector(calibration_with(model, 15.0));
   const Eigen::Matrix3d R = kT_opt_em.rotation_matrix();
-  const Eigen::Vector3d T = kT_opt_em.translation();
+  const Eigen::Vector3d& T = kT_opt_em.translation();
   std::mt19937_64 rng(9002);
   std::uniform_real_distribution<double> offset(-5.0, 5.0);
   for (std::size_t k = 0; k < 5; ++k) {

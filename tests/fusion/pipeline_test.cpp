@@ -43,7 +43,7 @@ TEST(Pipeline, SamplesFromTwoThreadsAreEachConsumedOnceWhileOthersRead) {
   constexpr int kPerThread = 3000;
   std::atomic<std::uint64_t> sink_sets{0}, sink_poses{0};
   std::vector<std::uint32_t> tapped;  // only the fusion thread touches it
-  tapped.reserve(2 * kPerThread);
+  tapped.reserve(std::size_t{2} * kPerThread);
   Pipeline pipeline(optical_only_engine(), 64, [&](std::span<const ToolPose> poses) {
     sink_sets.fetch_add(1, std::memory_order_relaxed);
     sink_poses.fetch_add(poses.size(), std::memory_order_relaxed);

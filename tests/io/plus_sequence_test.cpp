@@ -266,7 +266,7 @@ class SequenceReadFile : public ::testing::Test {
     std::filesystem::remove_all(dir_, ec);
   }
   std::filesystem::path write(const std::string& name, std::string_view bytes) {
-    const auto path = dir_ / name;
+    auto path = dir_ / name;
     std::ofstream out(path, std::ios::binary);
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     return path;

@@ -401,9 +401,10 @@ TEST(RecordingRoundTrip, NoHeapAllocationPerSampleOrPoseSetOnceWarm) {
   ASSERT_TRUE(write_all());
   ASSERT_TRUE(write_all());
   const long before = ::hybridtrack::testing::allocations.load();
-  const bool ok = write_all() && write_all();
+  const bool third = write_all();
+  const bool fourth = write_all();
   EXPECT_EQ(::hybridtrack::testing::allocations.load(), before);
-  EXPECT_TRUE(ok);
+  EXPECT_TRUE(third && fourth);
 }
 
 TEST(RecordingRoundTrip, BytesPerFrame) {

@@ -221,10 +221,13 @@ TEST(SensorRecordingCsv, MissingRequiredColumnIsNamed) {
     std::string row;
     for (std::size_t c = 0; c < columns.size(); ++c) {
       if (c == drop) continue;
-      header += (header.empty() ? "" : ",") + columns[c];
+      header += header.empty() ? "" : ",";
+      header += columns[c];
       row += row.empty() ? "1" : ",1";
     }
-    auto rec = sensor_recording_from_table(table(header + "\n" + row + "\n"));
+    std::string text = header;
+    text.append("\n").append(row).append("\n");
+    auto rec = sensor_recording_from_table(table(text));
     ASSERT_FALSE(rec) << "without " << columns[drop];
     EXPECT_EQ(rec.error().code, ErrorCode::NotFound);
     EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: missing column '" + columns[drop] + "'"));

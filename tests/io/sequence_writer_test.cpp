@@ -461,9 +461,10 @@ TEST(SequenceWriter, NoHeapAllocationPerFrameOnceWarm) {
     ASSERT_GT(::hybridtrack::testing::allocations.load(), before) << "the allocation probe does not count";
   }
   const long before = ::hybridtrack::testing::allocations.load();
-  const bool ok = write_batch() && write_batch();
+  const bool third = write_batch();
+  const bool fourth = write_batch();
   EXPECT_EQ(::hybridtrack::testing::allocations.load(), before);
-  EXPECT_TRUE(ok);
+  EXPECT_TRUE(third && fourth);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -75,6 +75,7 @@ TEST(RegisterPoints, RecoversScaleOfASimilarity) {
   const auto moving = random_points(rng, 12);
   const Pose T = random_pose(rng);
   std::vector<Eigen::Vector3d> fixed;
+  fixed.reserve(moving.size());
   for (const auto& p : moving) fixed.push_back(T * (1.25 * p));
   RegistrationOptions options;
   options.estimate_scale = true;
@@ -90,6 +91,7 @@ TEST(RegisterPoints, NeverReturnsAReflection) {
   std::mt19937_64 rng(15);
   const auto moving = random_points(rng, 8);
   std::vector<Eigen::Vector3d> fixed;
+  fixed.reserve(moving.size());
   for (const auto& p : moving) fixed.emplace_back(p.x(), p.y(), -p.z());
   auto r = register_points(moving, fixed);
   ASSERT_TRUE(r);
