@@ -31,7 +31,7 @@ struct GuaranteeArgs {
   bool quiet = false;
 };
 
-nlohmann::json to_json(const experiments::PoseFigures& f) {
+nlohmann::json figures_json(const experiments::PoseFigures& f) {
   return {{"served", f.served},
           {"ok", f.ok},
           {"ok_share", finite_or_null(f.ok_share)},
@@ -44,13 +44,13 @@ nlohmann::json to_json(const experiments::PoseFigures& f) {
           {"ok_bound_mean_mm", finite_or_null(f.ok_bound_mean_mm)}};
 }
 
-nlohmann::json to_json(const experiments::ModeFigures& m) {
-  nlohmann::json j = to_json(m.all);
-  j["occluded"] = to_json(m.occluded);
+nlohmann::json figures_json(const experiments::ModeFigures& m) {
+  nlohmann::json j = figures_json(m.all);
+  j["occluded"] = figures_json(m.occluded);
   nlohmann::json tools = nlohmann::json::object();
   for (const experiments::ToolFigures& t : m.tools) {
-    nlohmann::json tj = to_json(t.all);
-    tj["occluded"] = to_json(t.occluded);
+    nlohmann::json tj = figures_json(t.all);
+    tj["occluded"] = figures_json(t.occluded);
     tools[t.name] = tj;
   }
   j["tools"] = tools;
@@ -190,7 +190,7 @@ int run_guarantee(const GuaranteeArgs& a) {
     j["bound_margin_mm"] = report->bound_margin_mm;
     j["calibration"] = calibration->origin;
     j["wall_s"] = wall;
-    for (const experiments::ModeFigures& m : report->modes) j[std::string(fusion::to_string(m.mode))] = to_json(m);
+    for (const experiments::ModeFigures& m : report->modes) j[std::string(fusion::to_string(m.mode))] = figures_json(m);
     if (auto w = write_json_file(a.out, j); !w) {
       fmt::print(stderr, "error: {}\n", w.error().message);
       return kExitInputError;

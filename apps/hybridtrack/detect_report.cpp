@@ -31,22 +31,22 @@ constexpr double kTargetDetection2mmNoOptical = 0.90;
 /// The false-alarm rates the ROC curves are sampled at.
 constexpr std::array<double, 12> kRocRates = {0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8};
 
-nlohmann::json to_json(const experiments::Rate& r) {
+nlohmann::json detection_json(const experiments::Rate& r) {
   return {{"hits", r.hits}, {"total", r.total}, {"rate", finite_or_null(r.value())}};
 }
 
-nlohmann::json to_json(const experiments::DetectorPerformance& p) {
+nlohmann::json detection_json(const experiments::DetectorPerformance& p) {
   return {{"detector", p.name},
-          {"evaluated", to_json(p.evaluated)},
-          {"false_alarm", to_json(p.false_alarm)},
-          {"detected_above_1mm", to_json(p.detected_1mm)},
-          {"detected_above_2mm", to_json(p.detected_2mm)},
-          {"alarm_at_or_below_1mm", to_json(p.alarm_below_1mm)},
+          {"evaluated", detection_json(p.evaluated)},
+          {"false_alarm", detection_json(p.false_alarm)},
+          {"detected_above_1mm", detection_json(p.detected_1mm)},
+          {"detected_above_2mm", detection_json(p.detected_2mm)},
+          {"alarm_at_or_below_1mm", detection_json(p.alarm_below_1mm)},
           {"missed_above_2mm", p.missed_2mm},
           {"max_missed_error_mm", p.max_missed_error_mm}};
 }
 
-nlohmann::json to_json(const std::vector<experiments::DistanceBin>& bins) {
+nlohmann::json detection_json(const std::vector<experiments::DistanceBin>& bins) {
   nlohmann::json a = nlohmann::json::array();
   for (const experiments::DistanceBin& b : bins) {
     a.push_back({{"from_mm", b.from_mm},
@@ -71,18 +71,18 @@ nlohmann::json performance_group(const DetectionExperiment& e, std::size_t body,
   nlohmann::json rows = nlohmann::json::array();
   const experiments::ExperimentBody& b = e.bodies[body];
   if (b.body.sensors.size() >= 2) {
-    rows.push_back(to_json(experiments::performance(
+    rows.push_back(detection_json(experiments::performance(
         "paper (eq. 4, 1.0 mm)", e.records, of_body, [](const DetectionRecord& r) { return r.paper.fired; },
         [](const DetectionRecord& r) { return r.paper.evaluated; })));
   }
   for (std::size_t k = 0; k < kDetectorCount; ++k) {
     if (!(b.active & (1u << k))) continue;
-    rows.push_back(to_json(experiments::performance(
+    rows.push_back(detection_json(experiments::performance(
         std::string(kDetectorNames[k]), e.records, of_body,
         [k](const DetectionRecord& r) { return r.outcome[k].fired; },
         [k](const DetectionRecord& r) { return r.outcome[k].evaluated; })));
   }
-  rows.push_back(to_json(
+  rows.push_back(detection_json(
       experiments::performance("combined", e.records, of_body, [](const DetectionRecord& r) { return r.distorted; })));
   return {{"body", b.body.name}, {"group", group}, {"detectors", rows}};
 }
@@ -164,7 +164,7 @@ nlohmann::json targets(const DetectionExperiment& e) {
     const double v = rate.value();
     return nlohmann::json{
         {"target", what},
-        {"measured", to_json(rate)},
+        {"measured", detection_json(rate)},
         {"limit", limit},
         {"met", std::isfinite(v) ? nlohmann::json(at_most ? v <= limit : v >= limit) : nlohmann::json(nullptr)}};
   };
@@ -235,8 +235,8 @@ Result<nlohmann::json> write_detect_report(const std::filesystem::path& out_dir,
         nlohmann::json table = nlohmann::json::array();
         for (const experiments::PaperThresholdRow& row : p.table2) {
           table.push_back({{"threshold_mm", row.threshold_mm},
-                           {"detected", to_json(row.detected)},
-                           {"false_alarm", to_json(row.false_alarm)}});
+                           {"detected", detection_json(row.detected)},
+                           {"false_alarm", detection_json(row.false_alarm)}});
         }
         const auto fig5 = experiments::figure5(e, b);
         const auto fig6 = experiments::figure6(e, b);
@@ -245,10 +245,10 @@ Result<nlohmann::json> write_detect_report(const std::filesystem::path& out_dir,
         paper.push_back({{"body", body.body.name},
                          {"sensor", body.body.sensors[0]},
                          {"measurements", p.measurements},
-                         {"error_above_1mm", to_json(p.error_above_1mm)},
+                         {"error_above_1mm", detection_json(p.error_above_1mm)},
                          {"table2", table},
-                         {"figure5", to_json(fig5)},
-                         {"figure6", to_json(fig6)}});
+                         {"figure5", detection_json(fig5)},
+                         {"figure6", detection_json(fig6)}});
       }
       append_roc(roc, e, b, "paper (eq. 4)", [](const DetectionRecord& r) {
         return r.paper.evaluated ? r.paper.statistic / r.paper.threshold : -std::numeric_limits<float>::infinity();

@@ -10,13 +10,12 @@
 #include <optional>
 #include <utility>
 
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/detection/quantiles.hpp"
 #include "hybridtrack/registration/quaternion_fit.hpp"
 
 namespace hybridtrack::detection {
 namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 /// Layouts whose second singular value (after centring) is below this fraction of the
 /// first are collinear, as in `registration::RegistrationOptions::min_relative_spread`.

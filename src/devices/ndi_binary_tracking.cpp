@@ -13,9 +13,6 @@ namespace {
 
 namespace opt = ndi_reply_option;
 
-constexpr std::uint8_t kStart0 = 0xC4;
-constexpr std::uint8_t kStart1 = 0xA5;
-constexpr std::uint8_t kBx2Start0 = 0xC8;
 constexpr std::size_t kHeaderBytes = 6;
 constexpr std::uint8_t kValid = 0x01;
 constexpr std::uint8_t kMissing = 0x02;
@@ -192,7 +189,7 @@ Result<void> decode_body(std::span<const std::uint8_t> body, std::uint16_t optio
 /// Why bytes that do not start with C4 A5 are no BX frame (an ERRORxx reply, most often).
 Error not_a_frame(std::span<const std::uint8_t> frame) {
   const std::string_view text = detail::as_text(frame.data(), frame.size());
-  if (frame.size() >= 2 && frame[0] == kBx2Start0 && frame[1] == kStart1) {
+  if (frame.size() >= 2 && frame[0] == ndi_binary_start::kBx2 && frame[1] == ndi_binary_start::kSecond) {
     return Error{ErrorCode::Parse, "BX reply: a BX2 frame (start 0xA5C8), which is not decoded here"};
   }
   if (!text.empty() && text.back() == '\r') {
@@ -283,7 +280,8 @@ Result<void> decode_bx_reply(std::span<const std::uint8_t> frame, std::uint16_t 
   out.passive_strays.clear();
   out.system_status = 0;
   if (const Result<void> r = detail::check_option(reply_option, "BX"); !r) return r;
-  if (frame.size() < 2 || frame[0] != kStart0 || frame[1] != kStart1) return std::unexpected(not_a_frame(frame));
+  if (frame.size() < 2 || frame[0] != ndi_binary_start::kBx || frame[1] != ndi_binary_start::kSecond)
+    return std::unexpected(not_a_frame(frame));
   if (frame.size() < kHeaderBytes) {
     return fail(ErrorCode::Parse, fmt::format("BX reply is {} bytes, shorter than its 6-byte header", frame.size()));
   }
@@ -341,8 +339,8 @@ Result<std::vector<std::uint8_t>> encode_bx_reply(const NdiTrackingReply& reply,
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("BX reply: a {}-byte body does not fit the u16 length", length));
   }
-  out[0] = kStart0;
-  out[1] = kStart1;
+  out[0] = ndi_binary_start::kBx;
+  out[1] = ndi_binary_start::kSecond;
   out[2] = static_cast<std::uint8_t>(length & 0xFFU);
   out[3] = static_cast<std::uint8_t>(length >> 8U);
   const std::uint16_t header_crc = ndi_crc16(std::span<const std::uint8_t>(out).first(4));

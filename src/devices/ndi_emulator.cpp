@@ -17,13 +17,11 @@ namespace {
 
 using std::chrono::milliseconds;
 
-constexpr int kResetBaud = 9600;
 constexpr std::size_t kMaxLine = 4096;    ///< longest command line before ERROR02
 constexpr milliseconds kReadSlice{10};    ///< serve's read timeout: how often `stop` is checked
 constexpr double kTxErrorLimit = 9.9999;  ///< largest |error| the TX field holds
 constexpr std::uint32_t kPortReady =
     ndi_port_status::kToolInPort | ndi_port_status::kInitialized | ndi_port_status::kEnabled;  // 0x31
-constexpr std::uint8_t kBxStart0 = 0xC4;
 
 // ERRORxx codes the emulator uses (ndi_error_description's table).
 constexpr std::uint8_t kInvalidCommand = 0x01;
@@ -94,7 +92,7 @@ double NdiEmulator::now_s() const {
 void NdiEmulator::power_up() {
   mode_ = Mode::NotInitialised;
   ports_.clear();
-  device_baud_ = kResetBaud;
+  device_baud_ = kNdiResetBaud;
   pending_baud_.reset();
   if (options_.kind == NdiDeviceKind::Aurora) {
     const std::size_t n = std::min<std::size_t>(source_.sensor_count(), 0xFE);
@@ -427,7 +425,7 @@ Result<void> NdiEmulator::send(Transport& transport, std::string reply) {
     if (bad_crc_left_ > 0) {
       --bad_crc_left_;
       ++counts_.corrupted_replies;
-      if (static_cast<std::uint8_t>(reply[0]) == kBxStart0 && reply.size() >= 8) {
+      if (static_cast<std::uint8_t>(reply[0]) == ndi_binary_start::kBx && reply.size() >= 8) {
         reply.back() = static_cast<char>(reply.back() ^ 0x5A);  // the body CRC's high byte
       } else if (reply.size() >= 2) {
         char& digit = reply[reply.size() - 2];  // the last CRC digit

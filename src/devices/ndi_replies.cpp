@@ -52,10 +52,6 @@ constexpr std::array<std::string_view, 0x25> kErrorDescriptions{
     "unable to determine the supported features",                                         // 25
 };
 
-constexpr std::uint8_t kBxStart0 = 0xC4;   // 0xA5C4 little-endian
-constexpr std::uint8_t kBx2Start0 = 0xC8;  // 0xA5C8 little-endian
-constexpr std::uint8_t kStart1 = 0xA5;
-
 /// A reply framed and not an ERRORxx (whose error it returns), for the reply of `command`.
 Result<NdiReply> data_reply(std::string_view text, std::string_view command) {
   Result<NdiReply> reply = parse_ndi_reply(text);
@@ -165,10 +161,10 @@ Result<void> expect_ndi_okay(std::string_view text) {
 
 Result<std::optional<std::size_t>> ndi_reply_extent(std::span<const std::uint8_t> stream) {
   if (stream.empty()) return std::optional<std::size_t>{};
-  const bool binary_start = stream[0] == kBxStart0 || stream[0] == kBx2Start0;
+  const bool binary_start = stream[0] == ndi_binary_start::kBx || stream[0] == ndi_binary_start::kBx2;
   if (binary_start && stream.size() < 2) return std::optional<std::size_t>{};
-  if (binary_start && stream[1] == kStart1) {
-    if (stream[0] == kBx2Start0) {
+  if (binary_start && stream[1] == ndi_binary_start::kSecond) {
+    if (stream[0] == ndi_binary_start::kBx2) {
       return fail(ErrorCode::Parse, "BX2 reply (start 0xA5C8): its framing is not decoded here");
     }
     if (stream.size() < 6) return std::optional<std::size_t>{};

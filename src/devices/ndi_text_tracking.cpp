@@ -22,8 +22,8 @@ constexpr double kQuaternionScale = 1e-4;
 constexpr double kTranslationScale = 0.01;
 constexpr double kErrorScale = 1e-4;
 constexpr double kMarkerScale = 0.01;
-constexpr std::string_view kMissing = "MISSING";
-constexpr std::string_view kDisabled = "DISABLED";
+constexpr std::string_view kMissingText = "MISSING";
+constexpr std::string_view kDisabledText = "DISABLED";
 constexpr std::string_view kUnoccupied = "UNOCCUPIED";
 
 /// Where a field sits, for error messages built only when something fails.
@@ -160,13 +160,13 @@ Result<void> read_tx_handle(Cursor& c, std::uint16_t option, NdiHandleReport& h)
     return expect_line_feed(c, where);
   }
   if ((option & opt::kTransforms) != 0) {
-    if (c.starts_with(kDisabled)) {
-      c.take(kDisabled.size());
+    if (c.starts_with(kDisabledText)) {
+      c.take(kDisabledText.size());
       h.status = NdiHandleStatus::Disabled;
       return expect_line_feed(c, where);
     }
-    if (c.starts_with(kMissing)) {
-      c.take(kMissing.size());
+    if (c.starts_with(kMissingText)) {
+      c.take(kMissingText.size());
       h.status = NdiHandleStatus::Missing;
     } else {
       if (const Result<void> r = read_transform(c, h, where); !r) return r;
@@ -263,12 +263,12 @@ Result<void> put_tx_handle(std::string& out, const NdiHandleReport& h, std::uint
   }
   if ((option & opt::kTransforms) != 0) {
     if (h.status == NdiHandleStatus::Disabled) {
-      out.append(kDisabled);
+      out.append(kDisabledText);
       out.push_back('\n');
       return {};
     }
     if (h.status == NdiHandleStatus::Missing) {
-      out.append(kMissing);
+      out.append(kMissingText);
     } else {
       for (const double q : h.q) {
         if (const Result<void> r = put_decimal(out, q, kQuaternionDigits, kQuaternionScale, "quaternion", "", where);
@@ -410,11 +410,11 @@ Result<NdiTrackingReply> decode_gx_reply(std::string_view text, std::uint16_t re
     NdiHandleReport& h = out.handles[port];
     h.handle = static_cast<std::uint8_t>(port + 1);
     const Where where{"GX", h.handle};
-    if (c.starts_with(kMissing)) {
-      c.take(kMissing.size());
+    if (c.starts_with(kMissingText)) {
+      c.take(kMissingText.size());
       h.status = NdiHandleStatus::Missing;
-    } else if (c.starts_with(kDisabled)) {
-      c.take(kDisabled.size());
+    } else if (c.starts_with(kDisabledText)) {
+      c.take(kDisabledText.size());
       h.status = NdiHandleStatus::Disabled;
     } else if (c.starts_with(kUnoccupied)) {
       c.take(kUnoccupied.size());

@@ -18,15 +18,11 @@ namespace {
 
 using std::chrono::milliseconds;
 
-constexpr int kResetBaud = 9600;                   ///< rate after power-up or a break
 constexpr std::size_t kReceiveBytes = 0xFFFF + 8;  ///< the largest BX frame
 constexpr std::size_t kLogEvery = 100;             ///< log the first and then every 100th of a kind
 constexpr milliseconds kCloseTimeout{200};         ///< best-effort TSTOP on close
 constexpr milliseconds kResyncQuiet{5};            ///< after a bad reply: discard input until quiet this long
 constexpr milliseconds kResyncLimit{50};           ///< ... or for this long at most
-constexpr std::uint8_t kBxStart0 = 0xC4;           // 0xA5C4 little-endian
-constexpr std::uint8_t kBxStart1 = 0xA5;
-constexpr std::uint8_t kBx2Start0 = 0xC8;  // 0xA5C8 little-endian
 constexpr std::size_t kMaxToolDefinitionBytes = 0x10000;
 
 std::span<const std::uint8_t> as_bytes(std::string_view text) {
@@ -161,7 +157,7 @@ Result<NdiTracker::Got> NdiTracker::receive(Clock::time_point deadline) {
   for (;;) {
     const Result<std::optional<std::size_t>> extent =
         ndi_reply_extent(std::span<const std::uint8_t>(rx_.data(), rx_size_));
-    if (!extent) return rx_[0] == kBx2Start0 ? Got::Garbage : Got::BadHeader;
+    if (!extent) return rx_[0] == ndi_binary_start::kBx2 ? Got::Garbage : Got::BadHeader;
     if (*extent) {
       reply_size_ = **extent;
       return Got::Reply;
@@ -243,7 +239,7 @@ Result<void> NdiTracker::probe() {
     const Result<NdiReply> reply = *got == Got::Reply ? parse_ndi_reply(text) : Result<NdiReply>(NdiReply{});
     if (*got != Got::Reply || !reply || reply->kind == NdiReplyKind::Data) {
       last = fmt::format("reply '{}' is no reply of an NDI device{}", detail::printable(text),
-                         options_.serial ? fmt::format(" at {} baud", kResetBaud) : std::string());
+                         options_.serial ? fmt::format(" at {} baud", kNdiResetBaud) : std::string());
       return InitAnswer::Garbage;
     }
     switch (reply->kind) {
@@ -261,7 +257,7 @@ Result<void> NdiTracker::probe() {
   };
 
   if (options_.serial) {
-    if (const Result<void> b = transport_->set_baud(kResetBaud); !b) return b;
+    if (const Result<void> b = transport_->set_baud(kNdiResetBaud); !b) return b;
   }
   Result<InitAnswer> answer = init_once();
   if (answer && *answer == InitAnswer::Reset) answer = init_once();  // it had just powered up
@@ -314,7 +310,7 @@ Result<void> NdiTracker::probe() {
 }
 
 Result<void> NdiTracker::switch_baud() {
-  if (!options_.serial || options_.baud == kResetBaud) return {};
+  if (!options_.serial || options_.baud == kNdiResetBaud) return {};
   NdiCommSettings settings;
   settings.baud = static_cast<std::uint32_t>(options_.baud);
   const Result<std::string> parameters = format_comm_parameters(settings);
@@ -339,7 +335,7 @@ Result<void> NdiTracker::do_connect() {
   static const std::string kVer = format_ndi_command("VER", "0");
   Result<std::string> version = ask_data(kVer);
   if (!version) {
-    if (options_.serial && options_.baud != kResetBaud) {
+    if (options_.serial && options_.baud != kNdiResetBaud) {
       return std::unexpected(version.error().with_context(fmt::format("after COMM to {} baud", options_.baud)));
     }
     return std::unexpected(version.error());
@@ -506,7 +502,8 @@ Result<bool> NdiTracker::do_read(std::vector<Sample>& out, std::chrono::millisec
         break;
     }
     const std::span<const std::uint8_t> bytes = reply_bytes();
-    const bool bx_frame = bytes.size() >= 2 && bytes[0] == kBxStart0 && bytes[1] == kBxStart1;
+    const bool bx_frame =
+        bytes.size() >= 2 && bytes[0] == ndi_binary_start::kBx && bytes[1] == ndi_binary_start::kSecond;
     if (bx_frame) {
       if (!options_.binary) {
         ++counts_.garbage;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/engine.hpp"
@@ -14,8 +15,6 @@
 
 namespace hybridtrack::experiments {
 namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 /// Served poses of one kind, as they come.
 struct Accumulator {

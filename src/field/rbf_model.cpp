@@ -13,7 +13,7 @@ namespace hybridtrack::field {
 namespace {
 
 /// Smallest accepted reciprocal condition estimate of the projected kernel system.
-constexpr double kMinReciprocalCondition = 1e-15;
+constexpr double kMinRbfReciprocalCondition = 1e-15;
 /// Smallest accepted spread normal to the best-fit plane, relative to the normalised scale.
 constexpr double kMinRelativeThickness = 1e-6;
 
@@ -165,7 +165,7 @@ Result<std::unique_ptr<RbfModel>> RbfModel::fit(const FieldSamples& samples, con
   if (free > 0) {
     const Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> llt(system.bottomRightCorner(free, free));
     const double rcond = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
-    if (!(rcond >= kMinReciprocalCondition)) {
+    if (!(rcond >= kMinRbfReciprocalCondition)) {
       return fail(ErrorCode::Degenerate,
                   fmt::format("the rbf system of {} centres (smoothing {:g}) is singular: reciprocal condition {:.3g}; "
                               "repeated positions need smoothing > 0",

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <limits>
 
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::fusion {
 namespace {
 
@@ -23,8 +25,6 @@ Eigen::Matrix2d joseph(const Eigen::Matrix2d& P, const Eigen::Vector2d& h, const
   const Eigen::Matrix2d A = Eigen::Matrix2d::Identity() - k * h.transpose();
   return A * P * A.transpose() + r * k * k.transpose();
 }
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 }  // namespace
 

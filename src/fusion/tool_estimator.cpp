@@ -5,10 +5,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::fusion {
 namespace {
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 Pose make_pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& p) {
   auto pose = Pose::from_quaternion(q.normalized(), p);

@@ -26,6 +26,7 @@
 #include <utility>
 
 #include "client_connection.hpp"
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/igtl/wire.hpp"
 #include "status_text.hpp"
@@ -39,7 +40,6 @@ using detail::OutputQueue;
 using detail::StreamState;
 using Clock = std::chrono::steady_clock;
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
 /// Rate limits (max_rate_hz, STT_ resolution) compare pose times within this (s), so a 30 Hz
 /// stream capped at 10 Hz sends every third pose despite rounding.
 constexpr double kTimeToleranceS = 1e-6;
@@ -105,6 +105,12 @@ std::optional<std::span<const std::uint8_t>> content_of(const MessageHeader& hea
   return body.subspan(ext_bytes, body.size() - ext_bytes - meta_header_bytes - meta_bytes);
 }
 
+}  // namespace
+
+// The server's own state types, named outside the anonymous namespace because Server::Impl
+// (external linkage) holds them.
+namespace server_detail {
+
 /// Lets the first 10 of a kind of server-wide event be logged, then every 100th.
 struct LogLimiter {
   std::uint64_t count = 0;
@@ -155,7 +161,11 @@ struct ToolState {
   double last_transform_t = -kInf;                             ///< pose time of its last TRANSFORM
 };
 
-}  // namespace
+}  // namespace server_detail
+
+using server_detail::Counters;
+using server_detail::LogLimiter;
+using server_detail::ToolState;
 
 struct Server::Impl {
   explicit Impl(ServerOptions o);

@@ -8,23 +8,17 @@
 
 #include "hybridtrack/igtl/server.hpp"
 #include "hybridtrack/igtl/wire.hpp"
+#include "printable.hpp"
 
 namespace hybridtrack::igtl {
 namespace {
-
-bool printable(std::string_view text) {
-  return std::all_of(text.begin(), text.end(), [](char c) {
-    const auto u = static_cast<unsigned char>(c);
-    return u >= 0x20 && u <= 0x7E;
-  });
-}
 
 Result<void> check_device_name(std::string_view what, const std::string& name) {
   if (name.empty() || name.size() > kNameBytes) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("{} '{}' has {} characters (expected 1-{})", what, name, name.size(), kNameBytes));
   }
-  if (!printable(name)) {
+  if (!detail::printable(name)) {
     return fail(ErrorCode::InvalidArgument, fmt::format("{} '{}' has a character outside printable ASCII", what, name));
   }
   return {};

@@ -12,6 +12,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "printable.hpp"
+
 namespace hybridtrack::igtl {
 namespace {
 
@@ -35,13 +37,6 @@ void put_name(char* field, std::size_t size, std::string_view text) {
 std::string_view field_text(const char* field, std::size_t size) {
   const char* end = std::find(field, field + size, '\0');
   return {field, static_cast<std::size_t>(end - field)};
-}
-
-bool printable(std::string_view text) {
-  return std::all_of(text.begin(), text.end(), [](char c) {
-    const auto u = static_cast<unsigned char>(c);
-    return u >= 0x20 && u <= 0x7E;
-  });
 }
 
 void store_be(std::uint8_t* dst, std::uint64_t value, std::size_t bytes) {
@@ -176,9 +171,10 @@ Result<MessageHeader> decode_header(std::span<const std::uint8_t, kHeaderBytes> 
   }
   const std::string_view type = field_text(h.name, sizeof(h.name));
   if (type.empty()) return fail(ErrorCode::Parse, "header type is empty");
-  if (!printable(type)) return fail(ErrorCode::Parse, "header type has a byte outside printable ASCII");
+  if (!detail::printable(type)) return fail(ErrorCode::Parse, "header type has a byte outside printable ASCII");
   const std::string_view device = field_text(h.device_name, sizeof(h.device_name));
-  if (!printable(device)) return fail(ErrorCode::Parse, "header device name has a byte outside printable ASCII");
+  if (!detail::printable(device))
+    return fail(ErrorCode::Parse, "header device name has a byte outside printable ASCII");
   MessageHeader out;
   out.version = h.version;
   out.type.assign(type);

@@ -9,7 +9,7 @@
 namespace hybridtrack::io {
 namespace {
 
-std::string_view trim(std::string_view s) {
+std::string_view trim_cell(std::string_view s) {
   const auto first = s.find_first_not_of(" \t\r");
   if (first == std::string_view::npos) return {};
   const auto last = s.find_last_not_of(" \t\r");
@@ -33,12 +33,12 @@ Result<std::vector<std::string>> split_line(std::string_view line) {
       } else {
         cell += c;
       }
-    } else if (c == '"' && trim(cell).empty()) {
+    } else if (c == '"' && trim_cell(cell).empty()) {
       quoted = true;
       was_quoted = true;
       cell.clear();
     } else if (c == ',') {
-      cells.emplace_back(was_quoted ? cell : std::string(trim(cell)));
+      cells.emplace_back(was_quoted ? cell : std::string(trim_cell(cell)));
       cell.clear();
       was_quoted = false;
     } else {
@@ -46,14 +46,14 @@ Result<std::vector<std::string>> split_line(std::string_view line) {
     }
   }
   if (quoted) return fail(ErrorCode::Parse, "unterminated quoted cell");
-  cells.emplace_back(was_quoted ? cell : std::string(trim(cell)));
+  cells.emplace_back(was_quoted ? cell : std::string(trim_cell(cell)));
   return cells;
 }
 
 }  // namespace
 
 std::optional<double> parse_number(std::string_view text) {
-  text = trim(text);
+  text = trim_cell(text);
   if (!text.empty() && text.front() == '+') text.remove_prefix(1);
   double value = 0.0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
@@ -74,7 +74,7 @@ Result<CsvTable> CsvTable::parse(std::string_view text, std::string source_name)
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     text = nl == std::string_view::npos ? std::string_view{} : text.substr(nl + 1);
     ++line_no;
-    const std::string_view content = trim(line);
+    const std::string_view content = trim_cell(line);
     if (content.empty() || content.front() == '#') continue;
     auto cells = split_line(line);
     if (!cells) return std::unexpected(cells.error().with_context(fmt::format("{}: line {}", table.source_, line_no)));

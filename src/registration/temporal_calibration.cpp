@@ -8,10 +8,10 @@
 #include <limits>
 #include <vector>
 
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::registration {
 namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 Result<void> check_series(const char* name, std::span<const double> t, std::span<const Eigen::Vector3d> p) {
   if (t.size() != p.size()) {

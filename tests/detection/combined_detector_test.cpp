@@ -18,6 +18,9 @@
 
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::clean_quality;
+using hybridtrack::detection::testing::plate;
 using hybridtrack::detection::testing::random_unit;
 
 /// A detector that returns whatever decision it is told to, and counts its calls.
@@ -182,15 +185,7 @@ TEST(CombinedDetector, RejectsBadSets) {
 
 // --- Monte-Carlo: the combination of real detectors on distortion-free data --------------------
 
-RigidBody plate() {
-  return RigidBody{"Plate", {"s0", "s1"}, {Eigen::Vector3d(-51.5, 0.0, 0.0), Eigen::Vector3d(51.5, 0.0, 0.0)}, {}};
-}
-
 /// Stand-in for the simulator's distortion-free field-fit residual (~0.001 at 305 mm, r^3).
-double clean_quality(std::mt19937_64& rng, double range_mm) {
-  std::chi_squared_distribution<double> chi2(3.0);
-  return 0.001 * std::pow(range_mm / 305.0, 3.0) * std::sqrt(chi2(rng) / 3.0);
-}
 
 /// A distortion-free snapshot of the plate at pose (q, c): EM readings with the noise model's
 /// Gaussian noise at their ranges, device figures, and the optical pose with its translation

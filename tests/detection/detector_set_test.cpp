@@ -2,15 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include "detection_fixtures.hpp"
+
 namespace hybridtrack::detection {
 namespace {
 
-RigidBody stylus() {
-  return RigidBody{"Stylus",
-                   {"s0", "s1", "s2"},
-                   {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(60.0, 0.0, 0.0), Eigen::Vector3d(20.0, 40.0, 10.0)},
-                   {}};
-}
+using hybridtrack::detection::testing::stylus;
 
 TEST(DetectorSet, BuildsTheChosenDetectorsInNameOrder) {
   DetectorSetOptions o;

@@ -10,8 +10,12 @@
 #include <string>
 #include <vector>
 
+#include "detection_fixtures.hpp"
+
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::clean_quality;
 
 std::unique_ptr<DeviceQualityDetector> make(double threshold) {
   auto r = DeviceQualityDetector::create(threshold);
@@ -39,10 +43,6 @@ std::string learn_error(std::span<const double> samples, double alpha) {
 
 /// A stand-in for the simulator's distortion-free field-fit residual: relative field noise
 /// grows as r^3 (~0.001 at 305 mm), times a chi-like spread.
-double clean_quality(std::mt19937_64& rng, double range_mm) {
-  std::chi_squared_distribution<double> chi2(3.0);
-  return 0.001 * std::pow(range_mm / 305.0, 3.0) * std::sqrt(chi2(rng) / 3.0);
-}
 
 /// Readings of a two-sensor body, each sensor at a random range in [150, 450] mm.
 std::vector<SensorReading> clean_snapshot(std::mt19937_64& rng) {

@@ -16,24 +16,16 @@
 
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::plate;
 using hybridtrack::detection::testing::random_unit;
+using hybridtrack::detection::testing::stylus;
 
 using hybridtrack::detection::testing::binomial_tolerance;
 
 // --- Rigid-body Monte-Carlo helpers -------------------------------------------------------
 // The emitter is at the origin of the snapshot frame, so a sensor's range is its distance
 // from the origin; the optical frame and the EM frame coincide (registration is identity).
-
-RigidBody plate() {  // the paper's plate: two sensors 103 mm apart
-  return RigidBody{"Plate", {"s0", "s1"}, {Eigen::Vector3d(-51.5, 0.0, 0.0), Eigen::Vector3d(51.5, 0.0, 0.0)}, {}};
-}
-
-RigidBody stylus() {
-  return RigidBody{"Stylus",
-                   {"s0", "s1", "s2"},
-                   {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(60.0, 0.0, 0.0), Eigen::Vector3d(20.0, 40.0, 10.0)},
-                   {}};
-}
 
 /// A uniformly random rotation with the body origin at `range_mm` from the emitter.
 Pose random_pose_at_range(std::mt19937_64& rng, double range_mm) {
@@ -82,7 +74,8 @@ double false_alarm_rate(OpticalCrossCheckDetector& detector, const RigidBody& bo
   return static_cast<double>(fired) / samples;
 }
 
-std::unique_ptr<OpticalCrossCheckDetector> make(const RigidBody& body, const OpticalCrossCheckOptions& options = {}) {
+std::unique_ptr<OpticalCrossCheckDetector> make_cross_check(const RigidBody& body,
+                                                            const OpticalCrossCheckOptions& options = {}) {
   auto r = OpticalCrossCheckDetector::create(body, options);
   EXPECT_TRUE(r) << r.error().message;
   return std::move(*r);
@@ -102,13 +95,13 @@ std::vector<SensorReading> exact_readings(const RigidBody& body, const Pose& T) 
 // --- Known answers ---------------------------------------------------------------------------
 
 TEST(OpticalCrossCheck, NameAndUnit) {
-  auto det = make(plate());
+  auto det = make_cross_check(plate());
   EXPECT_EQ(det->name(), "optical-cross-check");
   EXPECT_EQ(det->unit(), "mm");
 }
 
 TEST(OpticalCrossCheck, AgreeingReadingsGiveZero) {
-  auto det = make(stylus());
+  auto det = make_cross_check(stylus());
   const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d(0.3, -0.2, 1.1), Eigen::Vector3d(10.0, 300.0, -40.0));
   const auto readings = exact_readings(stylus(), T);
   const Decision d = det->evaluate(BodySnapshot{0.0, readings, T});
@@ -124,7 +117,7 @@ TEST(OpticalCrossCheck, ThresholdFollowsTheNoiseModelWithSidakSplit) {
   o.threshold.false_alarm_rate = 0.01;
   o.optical_sigma_mm = 0.1;
   o.calibration_residual_mm = 0.25;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   // Both sensors at 305 mm from the emitter: sigma_em = sigma_ref.
   const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.0, 0.0, 0.0));
   std::vector<SensorReading> readings = exact_readings(plate(), T);
@@ -147,7 +140,7 @@ TEST(OpticalCrossCheck, ThresholdFollowsTheNoiseModelWithSidakSplit) {
 TEST(OpticalCrossCheck, MissingRangeGetsTheNoiseFloor) {
   OpticalCrossCheckOptions o;
   o.optical_sigma_mm = 0.0;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   const Pose T;
   std::vector<SensorReading> readings = exact_readings(plate(), T);
   for (auto& r : readings) r.range_mm = std::numeric_limits<double>::quiet_NaN();
@@ -157,7 +150,7 @@ TEST(OpticalCrossCheck, MissingRangeGetsTheNoiseFloor) {
 }
 
 TEST(OpticalCrossCheck, DisplacedSensorFiresAndMeasuresTheError) {
-  auto det = make(plate());
+  auto det = make_cross_check(plate());
   const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d(0.0, 0.5, 0.0), Eigen::Vector3d(0.0, 305.0, 0.0));
   std::vector<SensorReading> readings = exact_readings(plate(), T);
   readings[1].p_mm += Eigen::Vector3d(0.0, 3.0, 0.0);
@@ -171,7 +164,7 @@ TEST(OpticalCrossCheck, DisplacedSensorFiresAndMeasuresTheError) {
 
 TEST(OpticalCrossCheck, DisplacedSensorFiresUnderNoise) {
   const NoiseModel noise;
-  auto det = make(stylus());
+  auto det = make_cross_check(stylus());
   std::mt19937_64 rng(21);
   int fired = 0;
   const int trials = 2000;
@@ -189,7 +182,7 @@ TEST(OpticalCrossCheck, DisplacedSensorFiresUnderNoise) {
 TEST(OpticalCrossCheck, ReportsTheSensorWithTheLargestRatio) {
   OpticalCrossCheckOptions o;
   o.optical_sigma_mm = 0.0;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   const Pose T;
   std::vector<SensorReading> readings = exact_readings(plate(), T);
   readings[0].range_mm = 450.0;  // sigma 1.37 mm: threshold ~4.9 mm
@@ -221,7 +214,7 @@ TEST(OpticalCrossCheck, ReportsTheSensorWithTheLargestRatio) {
 TEST(OpticalCrossCheck, FixedThresholdIsAPlainMillimetreRule) {
   OpticalCrossCheckOptions o;
   o.threshold.fixed = 1.0;  // the paper's 1.0 mm error criterion
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   for (const double range : {150.0, 305.0, 600.0}) {
     const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d(0.1, 0.2, 0.3), Eigen::Vector3d(0.0, 0.0, range));
     std::vector<SensorReading> readings = exact_readings(plate(), T);
@@ -247,7 +240,7 @@ TEST(OpticalCrossCheck, FalseAlarmRateMatchesAlphaWithIndependentSensors) {
   OpticalCrossCheckOptions o;
   o.optical_sigma_mm = 0.0;
   o.threshold.false_alarm_rate = 0.01;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   const int samples = 20000;
   std::uint64_t seed = 100;
   for (const double range : {150.0, 305.0, 450.0}) {
@@ -266,7 +259,7 @@ TEST(OpticalCrossCheck, FalseAlarmRateWithOpticalNoiseIsAtMostAlpha) {
   OpticalCrossCheckOptions o;
   o.optical_sigma_mm = 0.1;
   o.threshold.false_alarm_rate = 0.01;
-  auto det = make(stylus(), o);
+  auto det = make_cross_check(stylus(), o);
   const int samples = 20000;
   const double tol = binomial_tolerance(0.01, samples);
   const double far = false_alarm_rate(*det, stylus(), noise, 0.1, 450.0, samples, 201);
@@ -288,8 +281,8 @@ TEST(OpticalCrossCheck, CalibrationResidualAbsorbsABias) {
   strict.optical_sigma_mm = 0.0;
   OpticalCrossCheckOptions allowed = strict;
   allowed.calibration_residual_mm = 0.4;
-  auto det_strict = make(plate(), strict);
-  auto det_allowed = make(plate(), allowed);
+  auto det_strict = make_cross_check(plate(), strict);
+  auto det_allowed = make_cross_check(plate(), allowed);
   std::mt19937_64 rng(31);
   const int samples = 20000;
   int fired_strict = 0, fired_allowed = 0;
@@ -308,7 +301,7 @@ TEST(OpticalCrossCheck, CalibrationResidualAbsorbsABias) {
 // --- Missing inputs and invalid options -------------------------------------------------------
 
 TEST(OpticalCrossCheck, NotEvaluatedWithoutWhatItNeeds) {
-  auto det = make(plate());
+  auto det = make_cross_check(plate());
   const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.0, 300.0, 0.0));
   std::vector<SensorReading> readings = exact_readings(plate(), T);
   readings[0].p_mm.x() += 50.0;  // would fire if evaluated
@@ -419,8 +412,8 @@ TEST(OpticalCrossCheck, SmoothingSeesASteadyBiasTheRawTestMostlyMisses) {
   raw.optical_sigma_mm = 0.1;
   OpticalCrossCheckOptions smooth = raw;
   smooth.smoothing = 0.2;
-  auto a = make(plate(), raw);
-  auto b = make(plate(), smooth);
+  auto a = make_cross_check(plate(), raw);
+  auto b = make_cross_check(plate(), smooth);
   const double raw_rate = still_plate_alarm_rate(*a, 1.0, 2000, 5);
   const double smooth_rate = still_plate_alarm_rate(*b, 1.0, 2000, 5);
   std::printf("[ measured ] 1.0 mm steady bias at 305 mm: raw %.4f, smoothed (lambda 0.2) %.4f\n", raw_rate,
@@ -433,7 +426,7 @@ TEST(OpticalCrossCheck, SmoothingKeepsTheFalseAlarmRateAtMostAlpha) {
   OpticalCrossCheckOptions o;
   o.optical_sigma_mm = 0.1;
   o.smoothing = 0.2;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   constexpr int kSamples = 40000;
   const double rate = still_plate_alarm_rate(*det, 0.0, kSamples, 6);
   std::printf("[ measured ] smoothed cross-check, still plate at 305 mm: false-alarm rate %.4f (alpha 0.01)\n", rate);
@@ -445,7 +438,7 @@ TEST(OpticalCrossCheck, SmoothedMeanStartsAgainAfterAGapAndAfterReset) {
   OpticalCrossCheckOptions o;
   o.smoothing = 0.2;
   o.max_gap_s = 0.1;
-  auto det = make(plate(), o);
+  auto det = make_cross_check(plate(), o);
   const Pose T = *Pose::from_quaternion(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.0, 0.0, 305.0));
   auto biased = exact_readings(plate(), T);
   biased[0].p_mm.x() += 1.2;  // below the raw threshold, above the settled smoothed one

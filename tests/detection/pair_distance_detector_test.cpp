@@ -1,5 +1,8 @@
 #include "hybridtrack/detection/pair_distance_detector.hpp"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
 #include <array>
 #include <atomic>
 #include <cmath>
@@ -11,14 +14,10 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
-#include <gtest/gtest.h>
-
 #include "detection_fixtures.hpp"
-
-#include "support/allocation_probe.hpp"
-
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/detection/quantiles.hpp"
+#include "support/allocation_probe.hpp"
 
 namespace hybridtrack::detection {
 namespace {
@@ -28,10 +27,8 @@ using hybridtrack::detection::testing::random_unit;
 using hybridtrack::detection::testing::snapshot_of;
 using hybridtrack::detection::testing::binomial_tolerance;
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-/// The paper's plate: two sensors 103 mm apart.
-RigidBody plate() {
+/// The paper's plate (two sensors 103 mm apart) with its origin off their midpoint.
+RigidBody offset_plate() {
   RigidBody body;
   body.name = "Plate";
   body.sensors = {"s0", "s1"};
@@ -57,7 +54,7 @@ std::vector<SensorReading> rigid_readings(const RigidBody& body, const Eigen::Qu
 }
 
 TEST(PairDistanceDetector, KnownDistanceComesFromTheGeometry) {
-  auto det = PairDistanceDetector::create(plate());
+  auto det = PairDistanceDetector::create(offset_plate());
   ASSERT_TRUE(det) << det.error().message;
   EXPECT_DOUBLE_EQ((*det)->known_distance_mm(), 103.0);
   EXPECT_EQ((*det)->name(), "pair-distance");
@@ -65,13 +62,13 @@ TEST(PairDistanceDetector, KnownDistanceComesFromTheGeometry) {
 }
 
 TEST(PairDistanceDetector, PaperPlateFiresForA2mmStretchNotForRigidMotion) {
-  auto det = PairDistanceDetector::create(plate());
+  auto det = PairDistanceDetector::create(offset_plate());
   ASSERT_TRUE(det) << det.error().message;
   std::mt19937_64 rng(1);
   for (int trial = 0; trial < 200; ++trial) {
     const Eigen::Quaterniond q = random_rotation(rng);
     const Eigen::Vector3d centre = 305.0 * random_unit(rng);
-    auto readings = rigid_readings(plate(), q, centre);
+    auto readings = rigid_readings(offset_plate(), q, centre);
     const Decision rigid = (*det)->evaluate(snapshot_of(readings));
     ASSERT_TRUE(rigid.evaluated);
     EXPECT_LT(rigid.statistic, 1e-9);
@@ -91,9 +88,9 @@ TEST(PairDistanceDetector, PaperPlateFiresForA2mmStretchNotForRigidMotion) {
 TEST(PairDistanceDetector, NoiseThresholdIsTwoSidedNormalOfBothSigmas) {
   PairDistanceOptions options;
   options.threshold.false_alarm_rate = 0.01;
-  auto det = PairDistanceDetector::create(plate(), options);
+  auto det = PairDistanceDetector::create(offset_plate(), options);
   ASSERT_TRUE(det) << det.error().message;
-  auto readings = rigid_readings(plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
+  auto readings = rigid_readings(offset_plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
   readings[0].range_mm = 200.0;
   readings[1].range_mm = 400.0;
   const Decision d = (*det)->evaluate(snapshot_of(readings));
@@ -111,10 +108,10 @@ TEST(PairDistanceDetector, FixedThresholdReproducesThePapersRule) {
   for (const double fixed : {0.5, 1.0, 2.0}) {
     PairDistanceOptions options;
     options.threshold.fixed = fixed;
-    auto det = PairDistanceDetector::create(plate(), options);
+    auto det = PairDistanceDetector::create(offset_plate(), options);
     ASSERT_TRUE(det) << det.error().message;
     for (const double change : {-1.1 * fixed, -0.9 * fixed, 0.9 * fixed, 1.1 * fixed}) {
-      auto readings = rigid_readings(plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
+      auto readings = rigid_readings(offset_plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
       readings[1].p_mm.x() += change;                       // sensors lie on the x axis of the body
       readings[0].range_mm = readings[1].range_mm = 900.0;  // the noise model must not matter
       const Decision d = (*det)->evaluate(snapshot_of(readings));
@@ -129,10 +126,10 @@ TEST(PairDistanceDetector, FixedThresholdReproducesThePapersRule) {
 TEST(PairDistanceDetector, KnownDistanceOverridesTheGeometry) {
   PairDistanceOptions options;
   options.known_distance_mm = 100.0;
-  auto det = PairDistanceDetector::create(plate(), options);
+  auto det = PairDistanceDetector::create(offset_plate(), options);
   ASSERT_TRUE(det) << det.error().message;
   EXPECT_DOUBLE_EQ((*det)->known_distance_mm(), 100.0);
-  const auto readings = rigid_readings(plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
+  const auto readings = rigid_readings(offset_plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
   const Decision d = (*det)->evaluate(snapshot_of(readings));
   EXPECT_NEAR(d.statistic, 3.0, 1e-9);
   EXPECT_TRUE(d.distorted);
@@ -173,9 +170,9 @@ TEST(PairDistanceDetector, UsesTheChosenPairOfAThreeSensorBody) {
 }
 
 TEST(PairDistanceDetector, MissingInputsAreNotEvaluated) {
-  auto det = PairDistanceDetector::create(plate());
+  auto det = PairDistanceDetector::create(offset_plate());
   ASSERT_TRUE(det) << det.error().message;
-  auto readings = rigid_readings(plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
+  auto readings = rigid_readings(offset_plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
   readings[1].p_mm.x() += 20.0;  // grossly distorted: only missing data may silence it
   ASSERT_TRUE((*det)->evaluate(snapshot_of(readings)).distorted);
 
@@ -212,15 +209,16 @@ TEST(PairDistanceDetector, RejectsInvalidOptions) {
   };
   PairDistanceOptions o;
   o.sensor_j = 2;
-  EXPECT_NE(message_of(plate(), o).find("(0, 2) is out of range"), std::string::npos) << message_of(plate(), o);
+  EXPECT_NE(message_of(offset_plate(), o).find("(0, 2) is out of range"), std::string::npos)
+      << message_of(offset_plate(), o);
   o = {};
   o.sensor_i = 5;
-  EXPECT_NE(message_of(plate(), o).find("out of range"), std::string::npos);
+  EXPECT_NE(message_of(offset_plate(), o).find("out of range"), std::string::npos);
   o = {};
   o.sensor_j = 0;
-  EXPECT_NE(message_of(plate(), o).find("(0, 0)"), std::string::npos) << message_of(plate(), o);
+  EXPECT_NE(message_of(offset_plate(), o).find("(0, 0)"), std::string::npos) << message_of(offset_plate(), o);
 
-  RigidBody coincident = plate();
+  RigidBody coincident = offset_plate();
   coincident.p_sensor_in_body_mm[1] = coincident.p_sensor_in_body_mm[0];
   EXPECT_NE(message_of(coincident, {}).find("coincide"), std::string::npos) << message_of(coincident, {});
   auto err = PairDistanceDetector::create(coincident);
@@ -230,46 +228,49 @@ TEST(PairDistanceDetector, RejectsInvalidOptions) {
   for (const double d0 : {0.0, -5.0, kNaN, std::numeric_limits<double>::infinity()}) {
     o = {};
     o.known_distance_mm = d0;
-    EXPECT_NE(message_of(plate(), o).find("known_distance_mm"), std::string::npos) << d0;
+    EXPECT_NE(message_of(offset_plate(), o).find("known_distance_mm"), std::string::npos) << d0;
   }
-  RigidBody no_geometry = plate();
+  RigidBody no_geometry = offset_plate();
   no_geometry.p_sensor_in_body_mm.clear();
   EXPECT_NE(message_of(no_geometry, {}).find("0 sensor positions for 2 sensors"), std::string::npos)
       << message_of(no_geometry, {});
-  RigidBody nan_geometry = plate();
+  RigidBody nan_geometry = offset_plate();
   nan_geometry.p_sensor_in_body_mm[0].z() = kNaN;
   EXPECT_NE(message_of(nan_geometry, {}).find("NaN"), std::string::npos);
 
   o = {};
   o.threshold.fixed = -1.0;
-  EXPECT_NE(message_of(plate(), o).find("threshold.fixed -1"), std::string::npos) << message_of(plate(), o);
+  EXPECT_NE(message_of(offset_plate(), o).find("threshold.fixed -1"), std::string::npos)
+      << message_of(offset_plate(), o);
   o.threshold.fixed = kNaN;
-  EXPECT_NE(message_of(plate(), o).find("threshold.fixed nan"), std::string::npos) << message_of(plate(), o);
+  EXPECT_NE(message_of(offset_plate(), o).find("threshold.fixed nan"), std::string::npos)
+      << message_of(offset_plate(), o);
   for (const double alpha : {0.0, 1.0, 1.5, -0.1, kNaN}) {
     o = {};
     o.threshold.false_alarm_rate = alpha;
-    EXPECT_NE(message_of(plate(), o).find("is outside (0, 1)"), std::string::npos) << alpha;
+    EXPECT_NE(message_of(offset_plate(), o).find("is outside (0, 1)"), std::string::npos) << alpha;
   }
   o = {};
   o.threshold.false_alarm_rate = 1.5;
-  EXPECT_NE(message_of(plate(), o).find("false_alarm_rate 1.5 is outside (0, 1)"), std::string::npos);
+  EXPECT_NE(message_of(offset_plate(), o).find("false_alarm_rate 1.5 is outside (0, 1)"), std::string::npos);
   o = {};
   o.noise.sigma_ref_mm = 0.0;
-  EXPECT_NE(message_of(plate(), o).find("noise.sigma_ref_mm 0"), std::string::npos) << message_of(plate(), o);
+  EXPECT_NE(message_of(offset_plate(), o).find("noise.sigma_ref_mm 0"), std::string::npos)
+      << message_of(offset_plate(), o);
   o = {};
   o.noise.range_ref_mm = -1.0;
-  EXPECT_NE(message_of(plate(), o).find("noise.range_ref_mm -1"), std::string::npos);
+  EXPECT_NE(message_of(offset_plate(), o).find("noise.range_ref_mm -1"), std::string::npos);
   o = {};
   o.noise.sigma_floor_mm = 0.0;
-  EXPECT_NE(message_of(plate(), o).find("noise.sigma_floor_mm 0"), std::string::npos);
+  EXPECT_NE(message_of(offset_plate(), o).find("noise.sigma_floor_mm 0"), std::string::npos);
   o = {};
   o.noise.exponent = kNaN;
-  EXPECT_NE(message_of(plate(), o).find("noise.exponent"), std::string::npos);
+  EXPECT_NE(message_of(offset_plate(), o).find("noise.exponent"), std::string::npos);
 
   // The paper's range of fixed thresholds is accepted.
   o = {};
   o.threshold.fixed = 0.5;
-  EXPECT_EQ(message_of(plate(), o), "<created>");
+  EXPECT_EQ(message_of(offset_plate(), o), "<created>");
 }
 
 /// Distortion-free plate readings at `range` (centroid distance from the emitter), each
@@ -280,7 +281,7 @@ double measured_false_alarm_rate(PairDistanceDetector& det, const NoiseModel& no
   std::normal_distribution<double> gauss(0.0, 1.0);
   int fired = 0;
   for (int s = 0; s < samples; ++s) {
-    auto readings = rigid_readings(plate(), random_rotation(rng), range_mm * random_unit(rng));
+    auto readings = rigid_readings(offset_plate(), random_rotation(rng), range_mm * random_unit(rng));
     for (auto& r : readings) {
       const double sigma = noise.sigma_mm(r.range_mm);
       r.p_mm += sigma * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
@@ -297,7 +298,7 @@ TEST(PairDistanceDetector, DistortionFreeReadingsFireAtTheConfiguredRate) {
   for (const double alpha : {0.01, 0.05}) {
     PairDistanceOptions options;
     options.threshold.false_alarm_rate = alpha;
-    auto det = PairDistanceDetector::create(plate(), options);
+    auto det = PairDistanceDetector::create(offset_plate(), options);
     ASSERT_TRUE(det) << det.error().message;
     std::uint64_t seed = 100;
     for (const double range : {150.0, 305.0, 450.0}) {
@@ -309,9 +310,9 @@ TEST(PairDistanceDetector, DistortionFreeReadingsFireAtTheConfiguredRate) {
 }
 
 TEST(PairDistanceDetector, EvaluateDoesNotAllocate) {
-  auto det = PairDistanceDetector::create(plate());
+  auto det = PairDistanceDetector::create(offset_plate());
   ASSERT_TRUE(det) << det.error().message;
-  const auto readings = rigid_readings(plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
+  const auto readings = rigid_readings(offset_plate(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 300));
   const BodySnapshot snap = snapshot_of(readings);
   {
     const long before = hybridtrack::testing::allocations.load();

@@ -1,5 +1,8 @@
 #include "hybridtrack/detection/shape_detector.hpp"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -11,16 +14,12 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
-#include <gtest/gtest.h>
-
 #include "detection_fixtures.hpp"
-
-#include "support/allocation_probe.hpp"
-
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/detection/pair_distance_detector.hpp"
 #include "hybridtrack/detection/quantiles.hpp"
 #include "hybridtrack/registration/point_registration.hpp"
+#include "support/allocation_probe.hpp"
 
 namespace hybridtrack::detection {
 namespace {
@@ -30,14 +29,12 @@ using hybridtrack::detection::testing::random_unit;
 using hybridtrack::detection::testing::snapshot_of;
 using hybridtrack::detection::testing::binomial_tolerance;
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
 Eigen::Quaterniond axis_angle_deg(double deg, const Eigen::Vector3d& axis) {
   return Eigen::Quaterniond(Eigen::AngleAxisd(deg_to_rad(deg), axis.normalized()));
 }
 
 /// A three-sensor stylus: sensors 80, 67 and 78 mm apart, optionally with known orientations.
-RigidBody stylus(bool with_orientation = false) {
+RigidBody shape_stylus(bool with_orientation = false) {
   RigidBody body;
   body.name = "Stylus";
   body.sensors = {"s0", "s1", "s2"};
@@ -99,7 +96,7 @@ double sidak(double alpha, int m) {
   return 1.0 - std::pow(1.0 - alpha, 1.0 / m);
 }
 
-std::unique_ptr<ShapeDetector> make(const RigidBody& body, const ShapeOptions& options = {}) {
+std::unique_ptr<ShapeDetector> make_shape(const RigidBody& body, const ShapeOptions& options = {}) {
   auto det = ShapeDetector::create(body, options);
   EXPECT_TRUE(det) << det.error().message;
   return det ? std::move(*det) : nullptr;
@@ -117,7 +114,7 @@ TEST(ShapeDetector, FitMatchesRegisterPoints) {
       body.sensors.push_back("s" + std::to_string(i));
       body.p_sensor_in_body_mm.emplace_back(coordinate(rng), coordinate(rng), coordinate(rng));
     }
-    auto det = make(body);
+    auto det = make_shape(body);
     ASSERT_TRUE(det);
     const auto readings = readings_of(body, random_rotation(rng), range(rng) * random_unit(rng), &noise, &rng);
     const Decision d = det->evaluate(snapshot_of(readings));
@@ -146,7 +143,7 @@ TEST(ShapeDetector, FitMatchesRegisterPoints) {
 }
 
 TEST(ShapeDetector, RigidReadingsDoNotFire) {
-  auto det = make(stylus(true));
+  auto det = make_shape(shape_stylus(true));
   ASSERT_TRUE(det);
   EXPECT_EQ(det->name(), "shape");
   EXPECT_EQ(det->unit(), "mm");
@@ -154,7 +151,7 @@ TEST(ShapeDetector, RigidReadingsDoNotFire) {
   for (int trial = 0; trial < 100; ++trial) {
     const Eigen::Quaterniond q = random_rotation(rng);
     const Eigen::Vector3d centre = 305.0 * random_unit(rng);
-    const auto readings = readings_of(stylus(true), q, centre);
+    const auto readings = readings_of(shape_stylus(true), q, centre);
     const Decision d = det->evaluate(snapshot_of(readings));
     ASSERT_TRUE(d.evaluated);
     EXPECT_LT(d.statistic, 1e-9);
@@ -172,13 +169,13 @@ TEST(ShapeDetector, RigidReadingsDoNotFire) {
 TEST(ShapeDetector, StylusCatchesASidewaysShiftThatPairDistanceMisses) {
   // Sensor 1 moves 3 mm on the sphere around sensor 0, within the stylus plane: the
   // distance 0-1 stays 80 mm, the distance 1-2 changes.
-  const RigidBody body = stylus();
+  const RigidBody body = shape_stylus();
   const double angle = 2.0 * std::asin(1.5 / 80.0);
   std::mt19937_64 rng(5);
   PairDistanceOptions pair_options;  // pair (0, 1)
   auto pair = PairDistanceDetector::create(body, pair_options);
   ASSERT_TRUE(pair) << pair.error().message;
-  auto shape = make(body);
+  auto shape = make_shape(body);
   ASSERT_TRUE(shape);
   for (int trial = 0; trial < 50; ++trial) {
     const Eigen::Quaterniond q = random_rotation(rng);
@@ -223,9 +220,9 @@ TEST(ShapeDetector, PositionThresholdIsTheChiSquareQuantile) {
   const NoiseModel noise;
   const double sigma = noise.sigma_mm(305.0);
   {
-    auto det = make(stylus());
+    auto det = make_shape(shape_stylus());
     ASSERT_TRUE(det);
-    auto readings = readings_of(stylus(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
+    auto readings = readings_of(shape_stylus(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
     for (auto& r : readings) r.range_mm = 305.0;
     readings[2].p_mm.x() += 0.3;
     const Decision d = det->evaluate(snapshot_of(readings));
@@ -237,7 +234,7 @@ TEST(ShapeDetector, PositionThresholdIsTheChiSquareQuantile) {
                 1e-12);
   }
   {
-    auto det = make(four_sensor_body());
+    auto det = make_shape(four_sensor_body());
     ASSERT_TRUE(det);
     auto readings = readings_of(four_sensor_body(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
     for (auto& r : readings) r.range_mm = 305.0;
@@ -253,7 +250,7 @@ TEST(ShapeDetector, PositionThresholdIsTheChiSquareQuantile) {
   }
   {
     // Unequal sigmas: statistic > threshold exactly when T > chi2 quantile.
-    auto det = make(four_sensor_body());
+    auto det = make_shape(four_sensor_body());
     ASSERT_TRUE(det);
     const double q6 = chi_square_upper_quantile(6.0, 0.01);
     std::mt19937_64 rng(6);
@@ -275,11 +272,11 @@ TEST(ShapeDetector, PositionThresholdIsTheChiSquareQuantile) {
 TEST(ShapeDetector, FixedThresholdOnTheRmsResidual) {
   ShapeOptions options;
   options.threshold.fixed = 1.0;
-  auto det = make(stylus(), options);
+  auto det = make_shape(shape_stylus(), options);
   ASSERT_TRUE(det);
   // Stretch the stylus about its centroid by 1 + e: by symmetry the fit is the identity and
   // the residuals are e |p_i - c|, so RMS = e sqrt(mean |p_i - c|^2).
-  const RigidBody body = stylus();
+  const RigidBody body = shape_stylus();
   const Eigen::Vector3d c = centroid_of(body);
   double mean_sq = 0.0;
   for (const auto& p : body.p_sensor_in_body_mm) mean_sq += (p - c).squaredNorm() / 3.0;
@@ -303,12 +300,12 @@ TEST(ShapeDetector, FixedThresholdOnTheRmsResidual) {
 TEST(ShapeDetector, OrientationPartFixedMode) {
   ShapeOptions options;
   options.threshold.fixed = 1.0;  // orientation_fixed_deg keeps its default, 2 deg
-  auto det = make(stylus(true), options);
+  auto det = make_shape(shape_stylus(true), options);
   ASSERT_TRUE(det);
   std::mt19937_64 rng(7);
   for (const double tilt : {1.5, 2.5}) {
     const Eigen::Quaterniond q = random_rotation(rng);
-    auto readings = readings_of(stylus(true), q, 305.0 * random_unit(rng));
+    auto readings = readings_of(shape_stylus(true), q, 305.0 * random_unit(rng));
     readings[2].q = axis_angle_deg(tilt, random_unit(rng)) * readings[2].q;
     const Decision d = det->evaluate(snapshot_of(readings));
     ASSERT_TRUE(d.evaluated);
@@ -337,9 +334,9 @@ TEST(ShapeDetector, OrientationPartFixedMode) {
 
 TEST(ShapeDetector, OrientationPartNoiseMode) {
   const NoiseModel noise;
-  auto det = make(stylus(true));
+  auto det = make_shape(shape_stylus(true));
   ASSERT_TRUE(det);
-  auto readings = readings_of(stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
+  auto readings = readings_of(shape_stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   readings[1].q = axis_angle_deg(3.0, Eigen::Vector3d(0, 1, 1)) * readings[1].q;
   const Decision d = det->evaluate(snapshot_of(readings));
   ASSERT_TRUE(d.evaluated);
@@ -355,9 +352,9 @@ TEST(ShapeDetector, OrientationPartNoiseMode) {
 
   // A body a hundred times larger pins the rotation down: the threshold becomes the
   // reading's own, s(r) sqrt(chi2_{1-alpha'}(3)) with alpha' the Sidak share of 4 tests.
-  RigidBody large = stylus(true);
+  RigidBody large = shape_stylus(true);
   for (auto& p : large.p_sensor_in_body_mm) p *= 100.0;
-  auto det_large = make(large);
+  auto det_large = make_shape(large);
   ASSERT_TRUE(det_large);
   std::mt19937_64 rng(8);
   for (const double range : {200.0, 305.0, 400.0}) {
@@ -383,9 +380,9 @@ TEST(ShapeDetector, OrientationPartNoiseMode) {
 }
 
 TEST(ShapeDetector, MissingInputsAreNotEvaluated) {
-  auto det = make(stylus(true));
+  auto det = make_shape(shape_stylus(true));
   ASSERT_TRUE(det);
-  auto readings = readings_of(stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
+  auto readings = readings_of(shape_stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   readings[2].p_mm.x() += 20.0;  // grossly distorted: only missing data may silence it
   ASSERT_TRUE(det->evaluate(snapshot_of(readings)).distorted);
 
@@ -414,7 +411,7 @@ TEST(ShapeDetector, MissingInputsAreNotEvaluated) {
   for (auto& r : no_orientation) r.has_orientation = false;
   ASSERT_TRUE(det->evaluate(snapshot_of(no_orientation)).evaluated);
   EXPECT_TRUE(std::isnan(det->last_orientation_deg()));
-  auto tilted = readings_of(stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
+  auto tilted = readings_of(shape_stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   tilted[0].q = axis_angle_deg(10.0, Eigen::Vector3d::UnitX()) * tilted[0].q;
   ASSERT_TRUE(det->evaluate(snapshot_of(tilted)).distorted);
   auto nan_q = tilted;
@@ -423,13 +420,13 @@ TEST(ShapeDetector, MissingInputsAreNotEvaluated) {
   EXPECT_TRUE(skipped.evaluated);
   EXPECT_FALSE(skipped.distorted);
   EXPECT_TRUE(std::isnan(det->orientation_angles_deg()[0]));
-  auto det_no_q = make(stylus(false));
+  auto det_no_q = make_shape(shape_stylus(false));
   ASSERT_TRUE(det_no_q);
   EXPECT_FALSE(det_no_q->evaluate(snapshot_of(tilted)).distorted);
   EXPECT_TRUE(std::isnan(det_no_q->last_orientation_deg()));
   ShapeOptions off;
   off.use_orientation = false;
-  auto det_off = make(stylus(true), off);
+  auto det_off = make_shape(shape_stylus(true), off);
   ASSERT_TRUE(det_off);
   EXPECT_FALSE(det_off->evaluate(snapshot_of(tilted)).distorted);
   EXPECT_TRUE(std::isnan(det_off->last_orientation_deg()));
@@ -438,7 +435,7 @@ TEST(ShapeDetector, MissingInputsAreNotEvaluated) {
   RigidBody line = four_sensor_body();
   line.p_sensor_in_body_mm = {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(50, 0, 0), Eigen::Vector3d(100, 0, 0),
                               Eigen::Vector3d(30, 60, 0)};
-  auto det_line = make(line);
+  auto det_line = make_shape(line);
   ASSERT_TRUE(det_line);
   auto r = readings_of(line, Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   EXPECT_TRUE(det_line->evaluate(snapshot_of(r)).evaluated);
@@ -452,59 +449,60 @@ TEST(ShapeDetector, RejectsInvalidOptions) {
     return det ? std::string("<created>") : det.error().message;
   };
   const auto contains = [](const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; };
-  EXPECT_EQ(message_of(stylus(true), {}), "<created>");
+  EXPECT_EQ(message_of(shape_stylus(true), {}), "<created>");
 
-  RigidBody two = stylus();
+  RigidBody two = shape_stylus();
   two.sensors.pop_back();
   two.p_sensor_in_body_mm.pop_back();
   EXPECT_TRUE(contains(message_of(two, {}), "has 2 sensors; the shape check needs at least 3")) << message_of(two, {});
-  RigidBody mismatch = stylus();
+  RigidBody mismatch = shape_stylus();
   mismatch.p_sensor_in_body_mm.pop_back();
   EXPECT_TRUE(contains(message_of(mismatch, {}), "2 sensor positions for 3 sensors")) << message_of(mismatch, {});
-  RigidBody nan_position = stylus();
+  RigidBody nan_position = shape_stylus();
   nan_position.p_sensor_in_body_mm[1].x() = kNaN;
   EXPECT_TRUE(contains(message_of(nan_position, {}), "sensor 1 has a NaN")) << message_of(nan_position, {});
-  RigidBody collinear = stylus();
+  RigidBody collinear = shape_stylus();
   collinear.p_sensor_in_body_mm[2] = Eigen::Vector3d(40, 0, 0);
   EXPECT_TRUE(contains(message_of(collinear, {}), "collinear")) << message_of(collinear, {});
   auto collinear_error = ShapeDetector::create(collinear);
   ASSERT_FALSE(collinear_error);
   EXPECT_EQ(collinear_error.error().code, ErrorCode::Degenerate);
-  RigidBody q_mismatch = stylus(true);
+  RigidBody q_mismatch = shape_stylus(true);
   q_mismatch.q_body_sensor.pop_back();
   EXPECT_TRUE(contains(message_of(q_mismatch, {}), "2 sensor orientations for 3 sensors"));
-  RigidBody q_bad = stylus(true);
+  RigidBody q_bad = shape_stylus(true);
   q_bad.q_body_sensor[1].coeffs() *= 2.0;
   EXPECT_TRUE(contains(message_of(q_bad, {}), "orientation of sensor 1")) << message_of(q_bad, {});
 
   ShapeOptions o;
   o.threshold.fixed = -0.5;
-  EXPECT_TRUE(contains(message_of(stylus(), o), "threshold.fixed -0.5")) << message_of(stylus(), o);
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "threshold.fixed -0.5")) << message_of(shape_stylus(), o);
   for (const double alpha : {0.0, 1.0, 1.5, kNaN}) {
     o = {};
     o.threshold.false_alarm_rate = alpha;
-    EXPECT_TRUE(contains(message_of(stylus(), o), "is outside (0, 1)")) << alpha;
+    EXPECT_TRUE(contains(message_of(shape_stylus(), o), "is outside (0, 1)")) << alpha;
   }
   o = {};
   o.threshold.false_alarm_rate = 1.5;
-  EXPECT_TRUE(contains(message_of(stylus(), o), "false_alarm_rate 1.5 is outside (0, 1)"));
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "false_alarm_rate 1.5 is outside (0, 1)"));
   for (const double deg : {0.0, -2.0, kNaN}) {
     o = {};
     o.orientation_fixed_deg = deg;
-    EXPECT_TRUE(contains(message_of(stylus(), o), "orientation_fixed_deg")) << deg;
+    EXPECT_TRUE(contains(message_of(shape_stylus(), o), "orientation_fixed_deg")) << deg;
   }
   o = {};
   o.noise.sigma_ref_mm = 0.0;
-  EXPECT_TRUE(contains(message_of(stylus(), o), "noise.sigma_ref_mm 0")) << message_of(stylus(), o);
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "noise.sigma_ref_mm 0")) << message_of(shape_stylus(), o);
   o = {};
   o.noise.orientation_sigma_ref_deg = -0.1;
-  EXPECT_TRUE(contains(message_of(stylus(), o), "noise.orientation_sigma_ref_deg -0.1")) << message_of(stylus(), o);
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "noise.orientation_sigma_ref_deg -0.1"))
+      << message_of(shape_stylus(), o);
   o = {};
   o.noise.sigma_floor_mm = kNaN;
-  EXPECT_TRUE(contains(message_of(stylus(), o), "noise.sigma_floor_mm")) << message_of(stylus(), o);
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "noise.sigma_floor_mm")) << message_of(shape_stylus(), o);
   o = {};
   o.noise.orientation_exponent = std::numeric_limits<double>::infinity();
-  EXPECT_TRUE(contains(message_of(stylus(), o), "noise.orientation_exponent")) << message_of(stylus(), o);
+  EXPECT_TRUE(contains(message_of(shape_stylus(), o), "noise.orientation_exponent")) << message_of(shape_stylus(), o);
 }
 
 struct RateCounts {
@@ -547,17 +545,17 @@ TEST(ShapeDetector, DistortionFreeReadingsFireAtTheConfiguredRatePositionOnly) {
   constexpr int kSamples = 20000;
   constexpr double kAlpha = 0.01;
   const NoiseModel noise;
-  auto det = make(stylus());
+  auto det = make_shape(shape_stylus());
   ASSERT_TRUE(det);
   std::uint64_t seed = 200;
   for (const double range : {150.0, 305.0, 450.0}) {
-    const RateCounts c = run_distortion_free(*det, stylus(), noise, range, kSamples, ++seed);
+    const RateCounts c = run_distortion_free(*det, shape_stylus(), noise, range, kSamples, ++seed);
     std::printf("[ measured ] shape, 3-sensor stylus, range %.0f mm: false-alarm rate %.4f\n", range,
                 rate(c.fired, kSamples));
     EXPECT_NEAR(rate(c.fired, kSamples), kAlpha, binomial_tolerance(kAlpha, kSamples)) << "range " << range;
   }
   // Four sensors, one of them dropping out 30 % of the time (3n - 6 = 6 or 3 degrees of freedom).
-  auto det4 = make(four_sensor_body());
+  auto det4 = make_shape(four_sensor_body());
   ASSERT_TRUE(det4);
   const RateCounts c4 = run_distortion_free(*det4, four_sensor_body(), noise, 305.0, kSamples, ++seed, 0.3);
   std::printf("[ measured ] shape, 4-sensor body with dropouts, range 305 mm: false-alarm rate %.4f\n",
@@ -576,10 +574,10 @@ TEST(ShapeDetector, DistortionFreeReadingsWithOrientationKeepTheRate) {
     // fires at its Sidak share; the orientation tests share the fit's error, so the whole
     // test fires at most at alpha.
     const NoiseModel noise;
-    auto det = make(stylus(true));
+    auto det = make_shape(shape_stylus(true));
     ASSERT_TRUE(det);
     for (const double range : {200.0, 305.0, 400.0}) {
-      const RateCounts c = run_distortion_free(*det, stylus(true), noise, range, kSamples, ++seed, 0.0, naive_q);
+      const RateCounts c = run_distortion_free(*det, shape_stylus(true), noise, range, kSamples, ++seed, 0.0, naive_q);
       std::printf(
           "[ measured ] shape+orientation, stylus, range %.0f mm: rate %.4f (position %.4f, orientation %.4f %.4f "
           "%.4f, share %.4f; ignoring the fit's rotation error %.4f)\n",
@@ -601,9 +599,9 @@ TEST(ShapeDetector, DistortionFreeReadingsWithOrientationKeepTheRate) {
     noise.orientation_sigma_ref_deg = 2.0;
     ShapeOptions options;
     options.noise = noise;
-    auto det = make(stylus(true), options);
+    auto det = make_shape(shape_stylus(true), options);
     ASSERT_TRUE(det);
-    const RateCounts c = run_distortion_free(*det, stylus(true), noise, 305.0, kSamples, ++seed);
+    const RateCounts c = run_distortion_free(*det, shape_stylus(true), noise, 305.0, kSamples, ++seed);
     std::printf("[ measured ] shape+orientation, orientation-noise dominated, range 305 mm: rate %.4f\n",
                 rate(c.fired, kSamples));
     EXPECT_NEAR(rate(c.fired, kSamples), kAlpha, binomial_tolerance(kAlpha, kSamples));
@@ -611,13 +609,13 @@ TEST(ShapeDetector, DistortionFreeReadingsWithOrientationKeepTheRate) {
 }
 
 TEST(ShapeDetector, EvaluateDoesNotAllocate) {
-  auto det = make(four_sensor_body());
+  auto det = make_shape(four_sensor_body());
   ASSERT_TRUE(det);
-  auto det_q = make(stylus(true));
+  auto det_q = make_shape(shape_stylus(true));
   ASSERT_TRUE(det_q);
   auto readings = readings_of(four_sensor_body(), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   readings[0].p_mm.x() += 3.0;
-  auto readings_q = readings_of(stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
+  auto readings_q = readings_of(shape_stylus(true), Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 305));
   readings_q[1].q = axis_angle_deg(3.0, Eigen::Vector3d::UnitY()) * readings_q[1].q;
   const BodySnapshot snap = snapshot_of(readings);
   const BodySnapshot snap_q = snapshot_of(readings_q);

@@ -15,6 +15,8 @@
 
 namespace hybridtrack::detection {
 namespace {
+
+using hybridtrack::detection::testing::plate;
 using hybridtrack::detection::testing::random_unit;
 
 using hybridtrack::detection::testing::random_rotation;
@@ -22,10 +24,6 @@ using hybridtrack::detection::testing::binomial_tolerance;
 
 // --- Helpers ---------------------------------------------------------------------------------
 // The emitter is at the origin of the snapshot frame: a sensor's range is its distance from it.
-
-RigidBody plate() {  // the paper's plate: two sensors 103 mm apart
-  return RigidBody{"Plate", {"s0", "s1"}, {Eigen::Vector3d(-51.5, 0.0, 0.0), Eigen::Vector3d(51.5, 0.0, 0.0)}, {}};
-}
 
 RigidBody single() {
   return RigidBody{"Probe", {"s0"}, {Eigen::Vector3d::Zero()}, {}};
@@ -60,7 +58,7 @@ Decision feed(TemporalDetector& det, double t_s, const std::vector<SensorReading
   return det.evaluate(BodySnapshot{t_s, readings, std::nullopt});
 }
 
-std::unique_ptr<TemporalDetector> make(const RigidBody& body, const TemporalOptions& options = {}) {
+std::unique_ptr<TemporalDetector> make_temporal(const RigidBody& body, const TemporalOptions& options = {}) {
   auto r = TemporalDetector::create(body, options);
   EXPECT_TRUE(r) << r.error().message;
   return std::move(*r);
@@ -73,13 +71,13 @@ double k_chi3(double alpha) {
 // --- Known answers ---------------------------------------------------------------------------
 
 TEST(Temporal, NameAndUnit) {
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   EXPECT_EQ(det->name(), "temporal");
   EXPECT_EQ(det->unit(), "mm");
 }
 
 TEST(Temporal, ConstantVelocityIsPredictedExactlyFromTheThirdReading) {
-  auto det = make(single());
+  auto det = make_temporal(single());
   const Eigen::Vector3d p0(10.0, 200.0, -30.0), v(120.0, -50.0, 30.0);  // mm, mm/s
   // Uneven spacing: r = dt / dt_prev = 2, then 0.5.
   const double times[] = {0.0, 0.01, 0.03, 0.04, 0.05};
@@ -101,7 +99,7 @@ TEST(Temporal, ThresholdIsTheNoiseOfThePredictionPlusTheAccelerationAllowance) {
   TemporalOptions o;
   o.threshold.false_alarm_rate = 0.01;
   o.max_acceleration_mm_s2 = 2000.0;
-  auto det = make(single(), o);
+  auto det = make_temporal(single(), o);
   // Three readings at three ranges (sigmas differ), dt_prev = 0.01 s, dt = 0.02 s: r = 2.
   std::vector<SensorReading> r = one(Eigen::Vector3d(0.0, 300.0, 0.0));
   ASSERT_FALSE(feed(*det, 0.00, r).evaluated);
@@ -117,7 +115,7 @@ TEST(Temporal, ThresholdIsTheNoiseOfThePredictionPlusTheAccelerationAllowance) {
   EXPECT_NEAR(d.statistic, 0.0, 1e-9);
 
   // Equal sigmas and even spacing: V = 6 sigma^2; chi2_{0.99}(3) = 11.345.
-  auto det2 = make(single(), o);
+  auto det2 = make_temporal(single(), o);
   std::vector<SensorReading> q = one(Eigen::Vector3d(0.0, 305.0, 0.0));
   (void)feed(*det2, 0.0, q);
   (void)feed(*det2, 0.025, q);
@@ -133,7 +131,7 @@ TEST(Temporal, ConstantAccelerationAtTheLimitIsAllowed) {
   o.max_acceleration_mm_s2 = 2000.0;
   const Eigen::Vector3d p0(0.0, 150.0, 0.0), v(100.0, 0.0, 0.0), dir(0.0, 0.0, 1.0);
   for (const double scale : {1.0, 1.2}) {
-    auto det = make(single(), o);
+    auto det = make_temporal(single(), o);
     const double a = scale * 2000.0;
     Decision d;
     for (const double t : {0.0, 0.025, 0.05}) d = feed(*det, t, one(p0 + v * t + 0.5 * a * t * t * dir));
@@ -150,7 +148,7 @@ TEST(Temporal, DisplacedSensorFires) {
   // Body at 150 mm, sensors within 201 mm (sigma <= 0.054 mm): the threshold at 40 Hz is
   // <= 1.72 mm (0.47 noise + 1.25 acceleration); a 3 mm jump of one sensor always fires.
   const NoiseModel noise;
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   std::mt19937_64 rng(41);
   const int trials = 2000;
   int fired = 0;
@@ -176,7 +174,7 @@ TEST(Temporal, ImpossibleSpeedFires) {
     for (const double limit : {1000.0, std::numeric_limits<double>::infinity()}) {
       TemporalOptions o;
       o.max_speed_mm_s = limit;
-      auto det = make(single(), o);
+      auto det = make_temporal(single(), o);
       Decision d;
       for (const double t : {0.0, 0.025, 0.05}) d = feed(*det, t, one(Eigen::Vector3d(speed * t, 150.0, 0.0)));
       ASSERT_TRUE(d.evaluated);
@@ -195,7 +193,7 @@ TEST(Temporal, ImpossibleSpeedFires) {
     }
   }
   // A 30 mm jump in 25 ms fails both tests: the prediction test is reported.
-  auto det = make(single());
+  auto det = make_temporal(single());
   (void)feed(*det, 0.0, one(Eigen::Vector3d(0.0, 150.0, 0.0)));
   (void)feed(*det, 0.025, one(Eigen::Vector3d(0.0, 150.0, 0.0)));
   const Decision d = feed(*det, 0.05, one(Eigen::Vector3d(0.0, 150.0, 30.0)));
@@ -209,7 +207,7 @@ TEST(Temporal, FixedThresholdIsAPlainMillimetreRule) {
   o.threshold.fixed = 1.0;
   for (const double jump : {0.9, 1.1}) {
     for (const double range : {150.0, 450.0}) {  // the threshold ignores range, spacing, acceleration
-      auto det = make(single(), o);
+      auto det = make_temporal(single(), o);
       (void)feed(*det, 0.0, one(Eigen::Vector3d(0.0, range, 0.0)));
       (void)feed(*det, 0.01, one(Eigen::Vector3d(1.0, range, 0.0)));
       const Decision d = feed(*det, 0.03, one(Eigen::Vector3d(3.0, range, jump)));
@@ -224,7 +222,7 @@ TEST(Temporal, FixedThresholdIsAPlainMillimetreRule) {
 // --- History ---------------------------------------------------------------------------------
 
 TEST(Temporal, GapDropsTheHistory) {
-  auto det = make(single());  // max_gap_s 0.1
+  auto det = make_temporal(single());  // max_gap_s 0.1
   const Eigen::Vector3d v(100.0, 0.0, 0.0), p0(0.0, 200.0, 0.0);
   EXPECT_FALSE(feed(*det, 0.0, one(p0)).evaluated);
   EXPECT_FALSE(feed(*det, 0.025, one(p0 + 0.025 * v)).evaluated);
@@ -240,7 +238,7 @@ TEST(Temporal, GapDropsTheHistory) {
 }
 
 TEST(Temporal, NonIncreasingTimeResetsThatSensorsHistory) {
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   const Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
   const NoiseModel noise;
   const Eigen::Vector3d c(0.0, 200.0, 0.0), v(100.0, 0.0, 0.0);
@@ -270,7 +268,7 @@ TEST(Temporal, NonIncreasingTimeResetsThatSensorsHistory) {
 TEST(Temporal, OnlyThatSensorIsReset) {
   // Sensor 0 gets a time-consistent history; sensor 1 is invalid for one snapshot, so the
   // per-sensor state differs. Then a non-increasing time resets both, each on its own.
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   const NoiseModel noise;
   const Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
   const Eigen::Vector3d c(0.0, 200.0, 0.0), v(100.0, 0.0, 0.0);
@@ -297,7 +295,7 @@ TEST(Temporal, OnlyThatSensorIsReset) {
 }
 
 TEST(Temporal, InvalidReadingKeepsTheHistory) {
-  auto det = make(single());
+  auto det = make_temporal(single());
   const Eigen::Vector3d p0(0.0, 200.0, 0.0), v(100.0, 20.0, 0.0);
   (void)feed(*det, 0.0, one(p0));
   (void)feed(*det, 0.025, one(p0 + 0.025 * v));
@@ -314,7 +312,7 @@ TEST(Temporal, InvalidReadingKeepsTheHistory) {
 }
 
 TEST(Temporal, ResetForgetsAll) {
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   const NoiseModel noise;
   const Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
   const Eigen::Vector3d c(0.0, 200.0, 0.0);
@@ -329,7 +327,7 @@ TEST(Temporal, ResetForgetsAll) {
 }
 
 TEST(Temporal, WrongSensorCountIsNotEvaluatedAndLeavesTheHistory) {
-  auto det = make(plate());
+  auto det = make_temporal(plate());
   const NoiseModel noise;
   const Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
   const Eigen::Vector3d c(0.0, 200.0, 0.0);
@@ -350,7 +348,7 @@ TEST(Temporal, SidakShareFollowsTheSensorsTested) {
   for (auto& s : r) s.range_mm = 305.0;  // every sigma = sigma_ref: V = 6 sigma_ref^2
   const double sd = std::sqrt(6.0) * noise.sigma_ref_mm;
   for (const bool both : {true, false}) {
-    auto det = make(plate(), o);
+    auto det = make_temporal(plate(), o);
     (void)feed(*det, 0.0, r);
     (void)feed(*det, 0.025, r);
     auto last = r;
@@ -395,7 +393,7 @@ TEST(Temporal, FalseAlarmRateMatchesAlphaOnConstantVelocityPaths) {
   o.threshold.false_alarm_rate = 0.01;
   o.max_acceleration_mm_s2 = 0.0;                              // constant velocity: no allowance
   o.max_speed_mm_s = std::numeric_limits<double>::infinity();  // the speed test is outside alpha
-  auto det = make(plate(), o);
+  auto det = make_temporal(plate(), o);
   const int samples = 20000;
   std::uint64_t seed = 300;
   for (const double range : {150.0, 305.0, 450.0}) {
@@ -410,7 +408,7 @@ TEST(Temporal, FalseAlarmRateWithinTheAccelerationBoundIsAtMostAlpha) {
   // makes the test conservative, most at short range where it dwarfs the noise.
   TemporalOptions o;
   o.threshold.false_alarm_rate = 0.01;
-  auto det = make(plate(), o);
+  auto det = make_temporal(plate(), o);
   const int samples = 20000;
   for (const double range : {150.0, 305.0}) {
     const double rate = false_alarm_rate(*det, plate(), range, 2000.0, samples, 400 + static_cast<int>(range));
@@ -420,7 +418,7 @@ TEST(Temporal, FalseAlarmRateWithinTheAccelerationBoundIsAtMostAlpha) {
   // Without the allowance the same paths fire far more often than alpha at short range.
   TemporalOptions no_allowance = o;
   no_allowance.max_acceleration_mm_s2 = 0.0;
-  auto det0 = make(plate(), no_allowance);
+  auto det0 = make_temporal(plate(), no_allowance);
   EXPECT_GT(false_alarm_rate(*det0, plate(), 150.0, 2000.0, 5000, 499), 0.1);
 }
 

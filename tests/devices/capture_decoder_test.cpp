@@ -15,23 +15,20 @@
 #include <vector>
 
 #include "hybridtrack/devices/capture_log.hpp"
+#include "support/golden_frames.hpp"
 #include "support/hex_bytes.hpp"
 
 namespace hybridtrack::devices {
 namespace {
 
 using hybridtrack::testing::from_hex;
+using hybridtrack::testing::kGoldenBx;
+using hybridtrack::testing::kGoldenFob;
 
 using ::testing::HasSubstr;
 using Bytes = std::vector<std::uint8_t>;
 
-const std::filesystem::path kInput = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
-
-/// PROTOCOLS.md section 1 (POSITION/QUATERNION, 36 in, group address 2) and section 2.
-const Bytes kGoldenFob = from_hex("e3 11 0e 77 00 00 7f 3f 00 00 00 00 00 00 02");
-const Bytes kGoldenBx = from_hex(
-    "c4a5 3700 3b23 02 0101 0000803f 00000000 00000000 00000000 00002841 0000a2c1 00009643 "
-    "0000003e 31000000 01000000 0202 31000000 01000000 0000 1490");
+using hybridtrack::testing::kIgstkCaptures;
 
 std::map<TrackingStatus, std::size_t> by_status(const DecodedCapture& d) {
   std::map<TrackingStatus, std::size_t> n;
@@ -44,19 +41,19 @@ std::size_t count(const std::map<TrackingStatus, std::size_t>& n, TrackingStatus
   return it == n.end() ? 0 : it->second;
 }
 
-struct Expected {
+struct DecodedCounts {
   std::string file;
   bool fob = false;
   std::size_t records = 0, ok = 0, out_of_volume = 0, missing = 0, invalid = 0, problems = 0;
   std::string note;  // the note of every Ok record
 };
 
-class RealCaptureDecode : public ::testing::TestWithParam<Expected> {};
+class RealCaptureDecode : public ::testing::TestWithParam<DecodedCounts> {};
 
 TEST_P(RealCaptureDecode, KnownCounts) {
-  if (!std::filesystem::is_directory(kInput)) GTEST_SKIP() << "no real captures at " << kInput;
-  const Expected& want = GetParam();
-  const Result<CaptureLog> log = read_capture_log(kInput / want.file);
+  if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real captures at " << kIgstkCaptures;
+  const DecodedCounts& want = GetParam();
+  const Result<CaptureLog> log = read_capture_log(kIgstkCaptures / want.file);
   ASSERT_TRUE(log.has_value()) << log.error().message;
   const DecodedCapture d = want.fob ? decode_fob_capture(*log) : decode_ndi_capture(*log);
   for (const CaptureProblem& p : d.problems) std::printf("[ problem  ] line %zu: %s\n", p.line, p.message.c_str());
@@ -84,20 +81,20 @@ TEST_P(RealCaptureDecode, KnownCounts) {
 
 // clang-format off
 INSTANTIATE_TEST_SUITE_P(Igstk, RealCaptureDecode, ::testing::Values(
-    Expected{"flockofbirds_stream_03_21_2006.txt", true, 10, 10, 0, 0, 0, 0, "POSITION/QUATERNION"},
-    Expected{"flockofbirds_stream_05_31_2006.txt", true, 11, 11, 0, 0, 0, 0, ""},
+    DecodedCounts{"flockofbirds_stream_03_21_2006.txt", true, 10, 10, 0, 0, 0, 0, "POSITION/QUATERNION"},
+    DecodedCounts{"flockofbirds_stream_05_31_2006.txt", true, 11, 11, 0, 0, 0, 0, ""},
     // Bird 2's matrix record of line 54 is refused (not orthonormal): kept as Invalid, reported.
-    Expected{"flockofbirds_stream_06_06_2006.txt", true, 22, 21, 0, 0, 1, 1, ""},
-    Expected{"aurora_stream_03_30_2005_1.txt", false, 3210, 854, 0, 216, 2140, 0, "GX"},
-    Expected{"aurora_stream_03_30_2005_2.txt", false, 1000, 780, 0, 220, 0, 0, "TX"},
-    Expected{"aurora_stream_09_28_2005.txt", false, 30, 0, 0, 30, 0, 0, "TX"},
+    DecodedCounts{"flockofbirds_stream_06_06_2006.txt", true, 22, 21, 0, 0, 1, 1, ""},
+    DecodedCounts{"aurora_stream_03_30_2005_1.txt", false, 3210, 854, 0, 216, 2140, 0, "GX"},
+    DecodedCounts{"aurora_stream_03_30_2005_2.txt", false, 1000, 780, 0, 220, 0, 0, "TX"},
+    DecodedCounts{"aurora_stream_09_28_2005.txt", false, 30, 0, 0, 30, 0, 0, "TX"},
     // One ERRORxx reply.
-    Expected{"aurora_stream_multichan_11_11_2005.txt", false, 21, 18, 0, 2, 1, 1, "TX"},
+    DecodedCounts{"aurora_stream_multichan_11_11_2005.txt", false, 21, 18, 0, 2, 1, 1, "TX"},
     // The host asked TX:0801: every reported pose is out of volume.
-    Expected{"polaris_stream_03_31_2005_1.txt", false, 1000, 0, 762, 238, 0, 0, "TX"},
-    Expected{"polaris_stream_03_31_2005_2.txt", false, 1000, 0, 858, 142, 0, 0, "TX"},
-    Expected{"polaris_stream_08_31_2005_NDICommandInterpreter.txt", false, 604, 195, 0, 259, 150, 0, ""}),
-    [](const ::testing::TestParamInfo<Expected>& param_info) {
+    DecodedCounts{"polaris_stream_03_31_2005_1.txt", false, 1000, 0, 762, 238, 0, 0, "TX"},
+    DecodedCounts{"polaris_stream_03_31_2005_2.txt", false, 1000, 0, 858, 142, 0, 0, "TX"},
+    DecodedCounts{"polaris_stream_08_31_2005_NDICommandInterpreter.txt", false, 604, 195, 0, 259, 150, 0, ""}),
+    [](const ::testing::TestParamInfo<DecodedCounts>& param_info) {
       std::string name = param_info.param.file.substr(0, param_info.param.file.find('.'));
       for (char& c : name) {
         if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';

@@ -210,7 +210,7 @@ class CaptureLogRealData : public ::testing::Test {
   std::filesystem::path dir_;
 };
 
-struct Expected {
+struct LogFigures {
   std::string_view file;
   std::string_view format;
   std::size_t entries;
@@ -218,7 +218,7 @@ struct Expected {
 };
 
 // Entry counts from the logs' marker lines (grep), one per entry.
-constexpr std::array<Expected, 9> kExpected{{
+constexpr std::array<LogFigures, 9> kExpected{{
     {"flockofbirds_stream_03_21_2006.txt", "igstk-serial", 27, 14},
     {"flockofbirds_stream_05_31_2006.txt", "igstk-serial", 30, 13},
     {"flockofbirds_stream_06_06_2006.txt", "igstk-serial", 78, 43},
@@ -247,7 +247,7 @@ TEST_F(CaptureLogRealData, EveryStreamFileParsesInOrder) {
     if (log.format == "igstk-serial") {
       EXPECT_TRUE(std::ranges::all_of(log.entries, [](const auto& e) { return e.t_s.has_value(); }));
     }
-    for (const Expected& x : kExpected) {
+    for (const LogFigures& x : kExpected) {
       if (x.file != name) continue;
       EXPECT_EQ(log.format, x.format);
       EXPECT_EQ(log.entries.size(), x.entries);

@@ -32,9 +32,9 @@ using ::testing::HasSubstr;
 using Bytes = std::vector<std::uint8_t>;
 
 /// Bird k (from 0) at emulator time t: a known pose, or what the test fixed for it.
-class ScriptedSource final : public EmulatorSource {
+class ScriptedBirds final : public EmulatorSource {
  public:
-  ScriptedSource(std::size_t birds, double period_s) : birds_(birds), period_s_(period_s), fixed_(birds) {
+  ScriptedBirds(std::size_t birds, double period_s) : birds_(birds), period_s_(period_s), fixed_(birds) {
     status_.assign(birds, TrackingStatus::Ok);
   }
 
@@ -81,7 +81,7 @@ class ScriptedSource final : public EmulatorSource {
 using Served = hybridtrack::testing::ServedEmulator<FobEmulator>;
 
 /// The frames the emulator reported through `on_frame`.
-class FrameLog {
+class SentFrameLog {
  public:
   struct Frame {
     double t_s = 0.0;
@@ -121,7 +121,7 @@ struct Bench {
       : pair(*PtyPair::open()), source(birds, period_s), emulator(source, with_log(std::move(options), log)) {
     served.emplace(emulator, pair.device());
   }
-  static FobEmulatorOptions with_log(FobEmulatorOptions options, FrameLog& log) {
+  static FobEmulatorOptions with_log(FobEmulatorOptions options, SentFrameLog& log) {
     options.on_frame = log.callback();
     return options;
   }
@@ -156,8 +156,8 @@ struct Bench {
   }
 
   PtyPair pair;
-  ScriptedSource source;
-  FrameLog log;
+  ScriptedBirds source;
+  SentFrameLog log;
   FobEmulator emulator;
   std::optional<Served> served;
 };
@@ -530,13 +530,13 @@ TEST(FobEmulator, ServeRefusesASourceItCannotEmulate) {
   auto pair = PtyPair::open();
   ASSERT_TRUE(pair);
   std::atomic<bool> stop{false};
-  ScriptedSource none(0, 0.01);
+  ScriptedBirds none(0, 0.01);
   FobEmulator empty(none, {});
   auto r = empty.serve(pair->device(), stop);
   ASSERT_FALSE(r);
   EXPECT_THAT(r.error().message, HasSubstr("0 birds"));
 
-  ScriptedSource one(1, 0.01);
+  ScriptedBirds one(1, 0.01);
   FobEmulatorOptions long_model;
   long_model.model = "MUCH TOO LONG";
   FobEmulator wordy(one, long_model);
@@ -548,7 +548,7 @@ TEST(FobEmulator, ServeRefusesASourceItCannotEmulate) {
 TEST(FobEmulator, ServeEndsOnStopAndFailsOnAClosedTransport) {
   auto pair = PtyPair::open();
   ASSERT_TRUE(pair);
-  ScriptedSource one(1, 0.01);
+  ScriptedBirds one(1, 0.01);
   FobEmulator emulator(one, {});
   {
     Served served(emulator, pair->device());

@@ -40,9 +40,9 @@ const Eigen::Vector3d kCentre72(1200.0, -300.0, 200.0);
 
 /// Bird k (from 0) at emulator time t: circles at 200 mm/s (1 mm per 5 ms period) and
 /// turning at ~1 rad/s, so two frames a period apart never look alike within the bounds.
-class ScriptedSource final : public EmulatorSource {
+class CirclingBirds final : public EmulatorSource {
  public:
-  ScriptedSource(std::size_t birds, double period_s, Eigen::Vector3d centre)
+  CirclingBirds(std::size_t birds, double period_s, Eigen::Vector3d centre)
       : birds_(birds), period_s_(period_s), centre_(std::move(centre)) {}
 
   [[nodiscard]] std::size_t sensor_count() const override { return birds_; }
@@ -75,7 +75,7 @@ class ScriptedSource final : public EmulatorSource {
 using Served = hybridtrack::testing::ServedEmulator<FobEmulator>;
 
 /// The source's measurement of every set the emulator sent, in order.
-class FrameLog {
+class MeasurementLog {
  public:
   std::function<void(const FobEmulatorFrame&)> callback() {
     return [this](const FobEmulatorFrame& f) {
@@ -105,8 +105,8 @@ struct Rig {
   void serve() { served.emplace(emulator, pair.device()); }
 
   PtyPair pair;
-  FrameLog log;
-  ScriptedSource source;
+  MeasurementLog log;
+  CirclingBirds source;
   FobEmulator emulator;
   std::optional<Served> served;
 };

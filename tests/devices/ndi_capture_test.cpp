@@ -19,13 +19,14 @@
 #include "hybridtrack/devices/capture_decoder.hpp"
 #include "hybridtrack/devices/capture_log.hpp"
 #include "hybridtrack/devices/ndi_protocol.hpp"
+#include "support/golden_frames.hpp"
 
 namespace hybridtrack::devices {
 namespace {
 
 using Bytes = std::vector<std::uint8_t>;
 
-const std::filesystem::path kInput = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
+using hybridtrack::testing::kIgstkCaptures;
 
 /// What one capture holds, counted while decoding it.
 struct Tally {
@@ -187,7 +188,7 @@ struct TallyWalker : NdiCaptureWalker {
 };
 
 Tally decode_capture(const std::string& file) {
-  const Result<CaptureLog> log = read_capture_log(kInput / file);
+  const Result<CaptureLog> log = read_capture_log(kIgstkCaptures / file);
   if (!log) {
     Tally tally;
     tally.failures.push_back(log.error().message);
@@ -202,7 +203,7 @@ Tally decode_capture(const std::string& file) {
 /// The figures each capture must give, as this decoder counts them. Cross-checked by hand:
 /// the TX / GX reply counts equal `grep -c 'TX:'` / `grep -c 'GX:'` over the commands, the
 /// missing handles equal `grep -o MISSING` over the replies.
-struct Expected {
+struct NdiCaptureFigures {
   std::string file;
   std::size_t commands = 0, crc_commands = 0, replies = 0;
   std::size_t tx = 0, bx = 0, gx = 0;
@@ -211,9 +212,9 @@ struct Expected {
   std::size_t strays = 0, errors = 0, resets = 0;
 };
 
-const std::vector<Expected>& expected_figures() {
+const std::vector<NdiCaptureFigures>& expected_figures() {
   // clang-format off
-  static const std::vector<Expected> table = {
+  static const std::vector<NdiCaptureFigures> table = {
       {.file = "aurora_stream_03_30_2005_1.txt",
        .commands = 1092, .crc_commands = 1070, .replies = 1094, .tx = 0, .bx = 0, .gx = 1070, .handles = 3210,
        .valid = 854, .status_only = 0, .missing = 216, .disabled = 2140, .not_reported = 0, .ok = 854,
@@ -247,11 +248,11 @@ const std::vector<Expected>& expected_figures() {
   return table;
 }
 
-class NdiCapture : public ::testing::TestWithParam<Expected> {};
+class NdiCapture : public ::testing::TestWithParam<NdiCaptureFigures> {};
 
 TEST_P(NdiCapture, EveryReplyDecodesInContext) {
-  if (!std::filesystem::is_directory(kInput)) GTEST_SKIP() << "no real captures at " << kInput;
-  const Expected& want = GetParam();
+  if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real captures at " << kIgstkCaptures;
+  const NdiCaptureFigures& want = GetParam();
   const Tally got = decode_capture(want.file);
   for (const std::string& failure : got.failures) ADD_FAILURE() << failure;
   SCOPED_TRACE(fmt::format(
@@ -288,7 +289,7 @@ TEST_P(NdiCapture, EveryReplyDecodesInContext) {
 }
 
 INSTANTIATE_TEST_SUITE_P(NdiRealCaptures, NdiCapture, ::testing::ValuesIn(expected_figures()),
-                         [](const ::testing::TestParamInfo<Expected>& param_info) {
+                         [](const ::testing::TestParamInfo<NdiCaptureFigures>& param_info) {
                            std::string name = param_info.param.file.substr(0, param_info.param.file.find('.'));
                            for (char& c : name) {
                              if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';

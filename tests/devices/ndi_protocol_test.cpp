@@ -11,20 +11,17 @@
 #include <vector>
 
 #include "support/allocation_probe.hpp"
+#include "support/golden_frames.hpp"
 #include "support/hex_bytes.hpp"
 
 namespace hybridtrack::devices {
 namespace {
 
-using hybridtrack::testing::from_hex;
 using hybridtrack::testing::bytes_of;
+using hybridtrack::testing::from_hex;
+using hybridtrack::testing::kGoldenBx;
 
 using Bytes = std::vector<std::uint8_t>;
-
-/// The golden BX frame of PROTOCOLS.md §2.
-const Bytes kGoldenBx = from_hex(
-    "c4a5 3700 3b23 02 0101 0000803f 00000000 00000000 00000000 00002841 0000a2c1 00009643 "
-    "0000003e 31000000 01000000 0202 31000000 01000000 0000 1490");
 
 /// A BX:0001 reply of polaris_stream_08_31_2005_NDICommandInterpreter.txt (entry 51): handle 1
 /// missing, handle 2 valid.

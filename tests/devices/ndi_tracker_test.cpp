@@ -36,9 +36,9 @@ constexpr milliseconds kReadTimeout{500};
 /// Known poses as functions of the frame index n = t / period, for 1..3 sensors:
 ///  sensor 0 is out of volume when n % 9 is 4 or 5; sensor 1 is missing when n % 10 is 3 or 4;
 ///  sensor 2 is invalid when n % 11 is 5. `always_ok`: all Ok.
-class ScriptedSource final : public EmulatorSource {
+class ScriptedTools final : public EmulatorSource {
  public:
-  explicit ScriptedSource(std::size_t sensors = 3, bool always_ok = false) : sensors_(sensors), always_ok_(always_ok) {}
+  explicit ScriptedTools(std::size_t sensors = 3, bool always_ok = false) : sensors_(sensors), always_ok_(always_ok) {}
   [[nodiscard]] std::size_t sensor_count() const override { return sensors_; }
   [[nodiscard]] double period_s() const override { return kPeriod; }
   void measure(double t_s, std::vector<Sample>& out) override {
@@ -70,7 +70,7 @@ class ScriptedSource final : public EmulatorSource {
 };
 
 /// The emulator's on_frame log: the first report of each frame number.
-class FrameLog {
+class FramesByNumber {
  public:
   void add(std::span<const Sample> samples, std::uint32_t frame) {
     std::lock_guard lock(mutex_);
@@ -102,11 +102,11 @@ class PtyRig {
   }
   [[nodiscard]] TransportFactory factory() const { return serial_port(pair_.slave_path(), 9600); }
   NdiEmulator& emulator() { return emulator_; }
-  const FrameLog& log() const { return log_; }
+  const FramesByNumber& log() const { return log_; }
 
  private:
   PtyPair pair_;
-  FrameLog log_;
+  FramesByNumber log_;
   NdiEmulator emulator_;
   std::atomic<bool> stop_{false};
   Result<void> result_;
@@ -133,17 +133,17 @@ class TcpRig {
   }
   [[nodiscard]] TransportFactory factory() const { return tcp_endpoint("127.0.0.1", listener_.port()); }
   NdiEmulator& emulator() { return emulator_; }
-  const FrameLog& log() const { return log_; }
+  const FramesByNumber& log() const { return log_; }
 
  private:
   TcpListener listener_;
-  FrameLog log_;
+  FramesByNumber log_;
   NdiEmulator emulator_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
 };
 
-Bytes rom(std::size_t size, std::uint8_t seed) {
+Bytes tool_definition(std::size_t size, std::uint8_t seed) {
   Bytes out(size);
   for (std::size_t k = 0; k < size; ++k) out[k] = static_cast<std::uint8_t>(std::size_t{seed} * 31 + 5 * k);
   return out;
@@ -156,7 +156,7 @@ NdiTrackerOptions polaris_options(TransportFactory factory) {
   o.tracker.source = Source::Optical;
   o.transport = std::move(factory);
   o.baud = 115200;
-  o.tool_definitions = {rom(100, 1), rom(150, 2)};
+  o.tool_definitions = {tool_definition(100, 1), tool_definition(150, 2)};
   o.binary = true;
   o.reply_option = 0x0801;
   o.error_mm = kNdiPolarisRmsMm;
@@ -191,7 +191,7 @@ class Checker {
  public:
   enum class Read { Frame, Silent, Bad, Fault };
 
-  Checker(const FrameLog& log, double error_mm, bool oov_poses, Tolerance tolerance)
+  Checker(const FramesByNumber& log, double error_mm, bool oov_poses, Tolerance tolerance)
       : log_(log), error_mm_(error_mm), oov_poses_(oov_poses), tolerance_(tolerance) {}
 
   std::set<std::uint32_t> disabled;  ///< handles the emulator was told to disable
@@ -319,14 +319,14 @@ class Checker {
   }
 
  private:
-  const FrameLog& log_;
+  const FramesByNumber& log_;
   double error_mm_;
   bool oov_poses_;
   Tolerance tolerance_;
   std::map<std::uint32_t, std::uint32_t> last_ok_;
 };
 
-bool has_event(const std::vector<LineEvent>& events, LineEvent event) {
+bool saw_line_event(const std::vector<LineEvent>& events, LineEvent event) {
   return std::find(events.begin(), events.end(), event) != events.end();
 }
 
@@ -385,13 +385,13 @@ TEST(NdiTrackerConnect, NamesThePortAndTheCommandWhenNothingAnswers) {
             std::string::npos)
       << opened.error().message;
   EXPECT_EQ(tracker->counts().breaks, 1u);
-  EXPECT_TRUE(has_event(pair.device().take_line_events(), {LineEvent::Kind::Break, 5}));
+  EXPECT_TRUE(saw_line_event(pair.device().take_line_events(), {LineEvent::Kind::Break, 5}));
 }
 
 // ---- end to end
 
 TEST(NdiTrackerEndToEnd, PolarisBxOverAPtyMatchesTheEmulatorFrameForFrame) {
-  ScriptedSource source(3);
+  ScriptedTools source(3);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   const Bytes rom1 = o.tool_definitions[0];
@@ -402,7 +402,7 @@ TEST(NdiTrackerEndToEnd, PolarisBxOverAPtyMatchesTheEmulatorFrameForFrame) {
   const Bytes loaded = rig.emulator().tool_definition(1);
   ASSERT_GE(loaded.size(), rom1.size());
   EXPECT_TRUE(std::equal(rom1.begin(), rom1.end(), loaded.begin()));
-  EXPECT_TRUE(has_event(rig.emulator().line_events(), {LineEvent::Kind::Baud, 115200}));  // COMM happened
+  EXPECT_TRUE(saw_line_event(rig.emulator().line_events(), {LineEvent::Kind::Baud, 115200}));  // COMM happened
   EXPECT_EQ(rig.emulator().device_baud(), 115200);
   EXPECT_NE(tracker->version().find("Polaris emulator"), std::string::npos);
 
@@ -442,7 +442,7 @@ TEST(NdiTrackerEndToEnd, PolarisBxOverAPtyMatchesTheEmulatorFrameForFrame) {
 }
 
 TEST(NdiTrackerEndToEnd, PolarisTxOverAPtyIsWithinTheTextQuantisation) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.binary = false;
@@ -468,7 +468,7 @@ TEST(NdiTrackerEndToEnd, PolarisTxOverAPtyIsWithinTheTextQuantisation) {
 }
 
 TEST(NdiTrackerEndToEnd, AuroraWiredSensorsCarryTheirErrorValueAsDeviceQuality) {
-  ScriptedSource source(3);
+  ScriptedTools source(3);
   PtyRig rig(NdiDeviceKind::Aurora, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.tracker.source = Source::Em;
@@ -506,7 +506,7 @@ TEST(NdiTrackerEndToEnd, AuroraWiredSensorsCarryTheirErrorValueAsDeviceQuality) 
 }
 
 TEST(NdiTrackerEndToEnd, VegaOverTcpNeedsNoBreakAndNoComm) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   TcpRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.serial = false;
@@ -537,7 +537,7 @@ TEST(NdiTrackerEndToEnd, VegaOverTcpNeedsNoBreakAndNoComm) {
 // ---- faults
 
 TEST(NdiTrackerFaults, BadCrcAndErrorRepliesAreCountedAndTooManyInARowFault) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.reply_option = 0x0001;
@@ -583,7 +583,7 @@ TEST(NdiTrackerFaults, BadCrcAndErrorRepliesAreCountedAndTooManyInARowFault) {
 /// Injects `kind` once per count into a tracking Polaris: each costs frames (never a pose from
 /// the damaged bytes, never a fault), then frames come again, checked against the emulator.
 void expect_frames_lost_not_the_connection(EmulatorFaultKind kind, std::initializer_list<std::size_t> counts) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   std::unique_ptr<NdiTracker> tracker = make(std::move(o));
@@ -618,7 +618,7 @@ TEST(NdiTrackerFaults, LineNoiseBeforeARepliesCostsFramesNotTheConnection) {
 }
 
 TEST(NdiTrackerFaults, StallBeyondTheSilentLimitFaultsAndReopenRecoversThroughABreak) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.tracker.fault_after_silent_reads = 3;
@@ -654,7 +654,7 @@ TEST(NdiTrackerFaults, StallBeyondTheSilentLimitFaultsAndReopenRecoversThroughAB
 }
 
 TEST(NdiTrackerFaults, UnplugMakesTheDriverReprobeAndReconfigure) {
-  ScriptedSource source(2);
+  ScriptedTools source(2);
   PtyRig rig(NdiDeviceKind::Polaris, source);
   NdiTrackerOptions o = polaris_options(rig.factory());
   o.tracker.fault_after_silent_reads = 3;
@@ -773,7 +773,7 @@ class LoopbackTransport final : public Transport {
 };
 
 TEST(NdiTrackerFrames, RepeatedFrameNumbersAreNotHandedOutAndGapsAreCounted) {
-  ScriptedSource source(2, true);
+  ScriptedTools source(2, true);
   NdiEmulator emulator(source, {NdiDeviceKind::Aurora, {}, {}, {}});
   NdiTrackerOptions o = polaris_options({});
   const std::string command = ndi_bx_command(0x0001);
@@ -817,7 +817,7 @@ TEST(NdiTrackerAllocation, ReadsDoNotAllocateOnceWarm) {
   }
   for (const bool binary : {true, false}) {
     SCOPED_TRACE(binary ? "BX" : "TX");
-    ScriptedSource source(3, true);
+    ScriptedTools source(3, true);
     NdiEmulator emulator(source, {NdiDeviceKind::Aurora, {}, {}, {}});
     NdiTrackerOptions o = polaris_options({});
     const std::string command = binary ? ndi_bx_command(0x0001) : ndi_tx_command(0x0001);

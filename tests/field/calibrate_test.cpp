@@ -16,20 +16,13 @@
 namespace hybridtrack::field {
 namespace {
 
+using testing::exp_so3;
+using testing::kT_opt_em;
+using testing::orientation_distortion;
+
 using testing::dipole_field;
 using testing::Field;
 using testing::kLow;
-
-/// The true registration of the EM frame into the optical frame: about 75 degrees about a
-/// skew axis and about 1.2 m of translation.
-const Pose kT_opt_em =
-    *Pose::from_rotation_vector(Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(350.0, -120.0, -1100.0));
-
-/// A smooth orientation distortion of a few degrees (rotation vector, EM frame, rad).
-Eigen::Vector3d orientation_distortion(const Eigen::Vector3d& p_em) {
-  const double w = 2.0 * M_PI / 500.0;
-  return 0.05 * Eigen::Vector3d(std::cos(w * p_em.x()), 0.5 + std::sin(w * p_em.y()), std::sin(w * p_em.z()));
-}
 
 /// A gentler distortion than the dipole (sinusoidal, up to about 4 mm), whose residuals after
 /// the rigid registration stay well inside the robust cut-off.
@@ -37,10 +30,6 @@ Eigen::Vector3d wave_field(const Eigen::Vector3d& p_em) {
   const double w = 2.0 * M_PI / 400.0;
   return Eigen::Vector3d(3.0 * std::sin(w * p_em.y() + 0.2), -2.0 * std::cos(w * p_em.z()),
                          1.5 + std::sin(w * (p_em.x() + p_em.z())));
-}
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
 }
 
 /// One pair: the EM tracker reports `p_em` (and R_em_sensor), the sensor truly is at

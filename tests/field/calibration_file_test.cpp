@@ -24,15 +24,13 @@
 namespace hybridtrack::field {
 namespace {
 
+using testing::exp_so3;
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 using ::testing::HasSubstr;
 using ::testing::Not;
 using TempDir = io::testing::TempDir;
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
-}
 
 /// A polynomial model fitted with orientations (degree 3).
 std::shared_ptr<const FieldModel> poly_model() {

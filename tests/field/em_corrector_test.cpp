@@ -12,13 +12,14 @@
 #include "hybridtrack/core/pose.hpp"
 #include "hybridtrack/field/cross_validation.hpp"
 #include "hybridtrack/field/grid_lut.hpp"
+#include "synthetic_fields.hpp"
 
 namespace hybridtrack::field {
 namespace {
 
-/// The registration of the EM frame into the optical frame: a rotation of about 75 degrees
-/// about a skew axis and a translation of about 1.3 m.
-const Pose kT_opt_em = *Pose::from_rotation_vector(Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(350.0, -120.0, -1100.0));
+using testing::exp_so3;
+using testing::kT_opt_em;
+using testing::orientation_distortion;
 
 /// The lattice of the calibration grid in the EM frame: 5 x 5 x 5 nodes, 50 mm apart.
 const Eigen::Vector3d kOrigin(-100.0, -100.0, -300.0);
@@ -34,16 +35,6 @@ Eigen::Vector3d distortion(const Eigen::Vector3d& p_true_em) {
   const double w = 2.0 * M_PI / 400.0;
   return Eigen::Vector3d(3.0 * std::sin(w * p_true_em.y() + 0.2), -2.0 * std::cos(w * p_true_em.z()),
                          1.5 + std::sin(w * (p_true_em.x() + p_true_em.z())));
-}
-
-/// A smooth orientation distortion of a few degrees (rotation vector, EM frame, rad).
-Eigen::Vector3d orientation_distortion(const Eigen::Vector3d& p_em) {
-  const double w = 2.0 * M_PI / 500.0;
-  return 0.05 * Eigen::Vector3d(std::cos(w * p_em.x()), 0.5 + std::sin(w * p_em.y()), std::sin(w * p_em.z()));
-}
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
 }
 
 /// The stylus placed on every node of the grid (i fastest): the EM tracker reports P_mag,

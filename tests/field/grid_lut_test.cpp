@@ -11,9 +11,12 @@
 #include <random>
 
 #include "hybridtrack/core/pose.hpp"
+#include "synthetic_fields.hpp"
 
 namespace hybridtrack::field {
 namespace {
+
+using testing::exp_so3;
 
 using Field = std::function<Eigen::Vector3d(const Eigen::Vector3d&)>;
 
@@ -107,10 +110,6 @@ Eigen::Vector3d wavy_rotation(const Eigen::Vector3d& p) {
   const double k = 2.0 * M_PI / 600.0;
   return 0.08 * Eigen::Vector3d(std::sin(k * p.x()) + 0.5, std::cos(k * p.y()) * std::sin(k * p.z()),
                                 std::sin(k * (p.x() + p.y())));
-}
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
 }
 
 // --- the paper's equations ---------------------------------------------------------------

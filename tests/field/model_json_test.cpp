@@ -20,6 +20,8 @@
 namespace hybridtrack::field {
 namespace {
 
+using testing::exp_so3;
+
 using nlohmann::json;
 using ::testing::HasSubstr;
 using ModelPtr = std::shared_ptr<const FieldModel>;
@@ -29,10 +31,6 @@ Eigen::Vector3d rotation_field(const Eigen::Vector3d& p) {
   const double k = 2.0 * M_PI / 600.0;
   return 0.06 * Eigen::Vector3d(std::sin(k * p.x()) + 0.4, std::cos(k * p.y()) * std::sin(k * p.z()),
                                 std::sin(k * (p.x() - p.y())));
-}
-
-Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
-  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
 }
 
 /// Adds orientations to `s`: q_reference = exp(rotation_field(p)) * q_measured, q_measured random.

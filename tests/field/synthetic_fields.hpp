@@ -1,10 +1,13 @@
 #pragma once
-// Synthetic distortion fields and samples shared by the field-model tests.
+// Synthetic distortion fields and samples shared by the field-model tests, and the EM-to-optical
+// registration and orientation distortion of the calibration tests.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
 #include <functional>
 #include <random>
 
-#include <Eigen/Core>
-
+#include "hybridtrack/core/pose.hpp"
 #include "hybridtrack/field/field_model.hpp"
 
 namespace hybridtrack::field::testing {
@@ -44,6 +47,22 @@ inline FieldSamples make_samples(std::mt19937_64& rng, std::size_t n, const Fiel
     s.p_reference_em.push_back(p + field(p) + sigma_mm * e);
   }
   return s;
+}
+
+/// The true registration of the EM frame into the optical frame: about 75 degrees about a
+/// skew axis and about 1.2 m of translation.
+inline const Pose kT_opt_em =
+    *Pose::from_rotation_vector(Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(350.0, -120.0, -1100.0));
+
+/// A smooth orientation distortion of a few degrees (rotation vector, EM frame, rad).
+inline Eigen::Vector3d orientation_distortion(const Eigen::Vector3d& p_em) {
+  const double w = 2.0 * M_PI / 500.0;
+  return 0.05 * Eigen::Vector3d(std::cos(w * p_em.x()), 0.5 + std::sin(w * p_em.y()), std::sin(w * p_em.z()));
+}
+
+/// The rotation of rotation vector `r` (rad).
+inline Eigen::Quaterniond exp_so3(const Eigen::Vector3d& r) {
+  return Pose::from_rotation_vector(r, Eigen::Vector3d::Zero())->rotation();
 }
 
 }  // namespace hybridtrack::field::testing

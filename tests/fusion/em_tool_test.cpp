@@ -12,13 +12,11 @@
 namespace hybridtrack::fusion {
 namespace {
 
+using testing::axis_angle;
+using testing::expect_pose_near;
+using testing::kLayout;
+
 using testing::make_pose;
-
-Eigen::Quaterniond axis_angle(double rad, const Eigen::Vector3d& axis) {
-  return Eigen::Quaterniond(Eigen::AngleAxisd(rad, axis.normalized()));
-}
-
-const std::vector<Eigen::Vector3d> kLayout = {{-100.0, 0.0, -5.0}, {30.0, 30.0, -10.0}, {30.0, -30.0, -10.0}};
 
 detection::RigidBody three_sensor_body(bool with_orientations = true) {
   detection::RigidBody b;
@@ -53,11 +51,6 @@ EmToolMeasurer measurer(const detection::RigidBody& body, const detection::Detec
   auto m = EmToolMeasurer::create(body, d);
   EXPECT_TRUE(m) << m.error().message;
   return std::move(*m);
-}
-
-void expect_pose_near(const Pose& a, const Pose& b, double tol_mm, double tol_rad) {
-  EXPECT_LT(translation_distance_mm(a, b), tol_mm);
-  EXPECT_LT(rotation_distance_rad(a, b), tol_rad);
 }
 
 TEST(EmToolMeasurer, ThreeSensorsGiveTheToolPoseBack) {

@@ -1,6 +1,5 @@
 // FusionEngine: frame assembly from samples, latencies, unknown and bad samples, set-up
 // errors, registration of EM readings and poses relative to a reference tool.
-#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 
 #include <gtest/gtest.h>
@@ -10,21 +9,21 @@
 #include <string>
 #include <vector>
 
+#include "fusion_test_support.hpp"
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::fusion {
 namespace {
 
+using testing::axis_angle;
+using testing::expect_pose_near;
+using testing::kLayout;
+
 using testing::make_pose;
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr std::uint32_t kOpticalDevice = 0, kEmDevice = 1;
 constexpr double kOpticalLatency = 0.03, kEmLatency = 0.01;
 
-Eigen::Quaterniond axis_angle(double rad, const Eigen::Vector3d& axis) {
-  return Eigen::Quaterniond(Eigen::AngleAxisd(rad, axis.normalized()));
-}
-
-const std::vector<Eigen::Vector3d> kLayout = {{-100.0, 0.0, -5.0}, {30.0, 30.0, -10.0}, {30.0, -30.0, -10.0}};
 const Pose kOptEm = make_pose(axis_angle(0.4, Eigen::Vector3d(0.2, 1.0, -0.3)), Eigen::Vector3d(120.0, -60.0, 900.0));
 // The stylus about 150 mm from the emitter (small EM noise), the reference elsewhere.
 const Pose kEmStylus = make_pose(axis_angle(0.9, Eigen::Vector3d(1.0, 0.5, 0.2)), Eigen::Vector3d(20.0, 10.0, -150.0));
@@ -91,11 +90,6 @@ Sample em_sample(std::uint32_t i, const Pose& T_em_stylus, double device_s, doub
   s.time = {device_s, host_s};
   s.error_mm = 0.5;
   return s;
-}
-
-void expect_pose_near(const Pose& a, const Pose& b, double tol_mm, double tol_rad) {
-  EXPECT_LT(translation_distance_mm(a, b), tol_mm);
-  EXPECT_LT(rotation_distance_rad(a, b), tol_rad);
 }
 
 TEST(FusionEngine, AFrameCompletesWhenEverySensorOfItsDeviceArrived) {

@@ -1,7 +1,6 @@
 // ToolEstimator in both modes: the arbitration baseline's basic cases; in fused mode
 // occlusion bridging with the online bias, hand-over continuity, staleness, distortion and
 // the refusal of uncorrected EM without a bias.
-#include "fusion_test_support.hpp"
 #include "hybridtrack/fusion/tool_estimator.hpp"
 
 #include <gtest/gtest.h>
@@ -14,13 +13,14 @@
 #include <random>
 #include <vector>
 
+#include "fusion_test_support.hpp"
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::fusion {
 namespace {
 
 using testing::make_pose;
 using testing::gaussian3;
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 /// A slowly moving tool (under 8 mm/s, a few deg/s).
 Pose truth_at(double t) {
@@ -35,7 +35,7 @@ constexpr double kEmSigma = 0.3;                // per axis (mm)
 constexpr double kEmSigmaRad = 0.003;           // per axis (rad)
 const Eigen::Vector3d kEmBias(1.5, -1.0, 0.5);  // |b| = 1.87 mm
 
-double t_of(int tick) {
+double t_of_tick(int tick) {
   return static_cast<double>(tick) / kEmHz;
 }
 
@@ -75,7 +75,7 @@ struct Script {
 void run(ToolEstimator& est, int from, int to, const Script& script, std::mt19937_64& rng,
          std::vector<Served>& served) {
   for (int i = from; i < to; ++i) {
-    const double t = t_of(i);
+    const double t = t_of_tick(i);
     est.on_em(em_measurement(t, script.em_bias(t), script.em_status(t), rng, script.em_sigma_mm));
     Served s;
     s.t = t;
@@ -105,7 +105,7 @@ constexpr int kOcclusionStart = 5 * kEmHz;  // 5 s
 constexpr int kOcclusionEnd = 8 * kEmHz;    // 8 s
 
 bool in_occlusion(double t) {
-  return t >= t_of(kOcclusionStart) && t < t_of(kOcclusionEnd);
+  return t >= t_of_tick(kOcclusionStart) && t < t_of_tick(kOcclusionEnd);
 }
 
 /// The largest step between consecutive served poses beyond the true motion, over served
@@ -188,7 +188,7 @@ TEST(ToolEstimatorFused, EmBridgesAnOcclusionWithTheBiasRemoved) {
   int checked = 0, ok = 0;
   double worst_error = 0.0, error_sum = 0.0;
   for (const Served& s : served) {
-    if (!(s.t > t_of(kOcclusionStart) + o.limits.max_optical_age_s + 1e-9)) continue;
+    if (!(s.t > t_of_tick(kOcclusionStart) + o.limits.max_optical_age_s + 1e-9)) continue;
     ++checked;
     ASSERT_EQ(s.pose.source, Source::Em) << s.t;
     ASSERT_NE(s.pose.flags & kFlagOccluded, 0u) << s.t;
@@ -214,7 +214,7 @@ TEST(ToolEstimatorFused, WithoutTheOnlineBiasTheOcclusionErrorWouldBeTheBias) {
   std::mt19937_64 rng(11);
   double sum = 0.0;
   for (int i = 0; i < 100; ++i) {
-    const double t = t_of(kOcclusionStart + i);
+    const double t = t_of_tick(kOcclusionStart + i);
     sum += translation_distance_mm(em_measurement(t, kEmBias, TrackingStatus::Ok, rng).T_ref_tool, truth_at(t));
   }
   EXPECT_GT(sum / 100.0, 1.5);
@@ -253,7 +253,7 @@ TEST(ToolEstimatorFused, HandOversAreContinuousAndFlaggedWhenTheEmEstimateWasOff
   script.optical_visible = [](double t) { return !in_occlusion(t); };
   const Eigen::Vector3d drift = 0.5 * Eigen::Vector3d(0.6, 0.0, 0.8);
   script.em_bias = [&](double t) {
-    return Eigen::Vector3d(kEmBias + std::clamp(t - t_of(kOcclusionStart), 0.0, 1.0) * drift);
+    return Eigen::Vector3d(kEmBias + std::clamp(t - t_of_tick(kOcclusionStart), 0.0, 1.0) * drift);
   };
   const auto simulate = [&](const FusionOptions& options) {
     ToolEstimator est(0, options);
@@ -263,7 +263,7 @@ TEST(ToolEstimatorFused, HandOversAreContinuousAndFlaggedWhenTheEmEstimateWasOff
     return served;
   };
   const std::vector<Served> served = simulate(o);
-  const double t_start = t_of(kOcclusionStart), t_end = t_of(kOcclusionEnd);
+  const double t_start = t_of_tick(kOcclusionStart), t_end = t_of_tick(kOcclusionEnd);
 
   // Around both source changes no step between consecutive served poses exceeds the true
   // motion by more than the filter's own jitter away from them (with this noise and the
@@ -317,11 +317,11 @@ TEST(ToolEstimatorFused, ALargeDisagreementJumpsImmediately) {
   script.optical_visible = [](double t) { return !in_occlusion(t); };
   const Eigen::Vector3d drift(0.0, 3.0, 0.0);
   script.em_bias = [&](double t) {
-    return Eigen::Vector3d(kEmBias + std::clamp(t - t_of(kOcclusionStart), 0.0, 2.0) / 2.0 * drift);
+    return Eigen::Vector3d(kEmBias + std::clamp(t - t_of_tick(kOcclusionStart), 0.0, 2.0) / 2.0 * drift);
   };
   std::vector<Served> served;
   run(est, 0, kOcclusionEnd + kEmHz, script, rng, served);
-  const double t_end = t_of(kOcclusionEnd);
+  const double t_end = t_of_tick(kOcclusionEnd);
   const auto first_back =
       std::find_if(served.begin(), served.end(), [&](const Served& s) { return s.t >= t_end && s.optical_seen; });
   ASSERT_NE(first_back, served.end());
@@ -351,7 +351,7 @@ TEST(ToolEstimatorFused, WithoutMeasurementsThePoseTurnsStaleThenMissingNeverOk)
   std::mt19937_64 rng(14);
   std::vector<Served> served;
   run(est, 0, 3 * kEmHz + 1, Script{}, rng, served);
-  const double t0 = t_of(3 * kEmHz);  // the last EM and optical measurements
+  const double t0 = t_of_tick(3 * kEmHz);  // the last EM and optical measurements
   const ToolPose fresh = est.serve(t0 + 0.01);
   EXPECT_EQ(fresh.status, TrackingStatus::Ok);
   EXPECT_NE(fresh.source, Source::None);
@@ -391,7 +391,7 @@ std::vector<Served> distorted_during_occlusion(ToolEstimator& est) {
   Script script;
   script.optical_visible = [](double t) { return !in_occlusion(t); };
   script.em_status = [](double t) {
-    return t >= t_of(kOcclusionStart) + 0.5 ? TrackingStatus::Distorted : TrackingStatus::Ok;
+    return t >= t_of_tick(kOcclusionStart) + 0.5 ? TrackingStatus::Distorted : TrackingStatus::Ok;
   };
   std::vector<Served> served;
   run(est, 0, kOcclusionEnd, script, rng, served);
@@ -402,7 +402,7 @@ TEST(ToolEstimatorFused, DistortedEmDuringAnOcclusionIsNeverOkAndFlagged) {
   const FusionOptions o;
   ToolEstimator est(0, o);
   const std::vector<Served> served = distorted_during_occlusion(est);
-  const double t_distorted = t_of(kOcclusionStart) + 0.5;
+  const double t_distorted = t_of_tick(kOcclusionStart) + 0.5;
   EXPECT_GT(est.stats().em_distorted, 300u);
   int checked = 0, distorted = 0;
   for (const Served& s : served) {
@@ -432,9 +432,9 @@ TEST(ToolEstimatorFused, DistortedEmThroughoutAnOcclusionIsServedDistorted) {
   ToolEstimator est(0, o);
   const std::vector<Served> served = distorted_during_occlusion(est);
   for (const Served& s : served) {
-    if (s.t < t_of(kOcclusionStart) + 0.5) continue;
+    if (s.t < t_of_tick(kOcclusionStart) + 0.5) continue;
     ASSERT_EQ(s.pose.status, TrackingStatus::Distorted)
-        << "t - distortion start = " << s.t - t_of(kOcclusionStart) - 0.5;
+        << "t - distortion start = " << s.t - t_of_tick(kOcclusionStart) - 0.5;
   }
 }
 

@@ -20,16 +20,15 @@ namespace hybridtrack::igtl {
 namespace {
 
 using namespace testing;
-constexpr double kOffset = 1700000000.0;
 
-std::vector<ToolPose> both(double t) {
+std::vector<ToolPose> both_ok(double t) {
   return {tool_pose(0, t, TrackingStatus::Ok, Eigen::Vector3d(t, 1, 2)),
           tool_pose(1, t, TrackingStatus::Ok, Eigen::Vector3d(3, t, 4), -0.5)};
 }
 
 /// The well-behaved client gets the poses of a new set at time `t`.
 void expect_served(Server& server, LibClient& good, double t) {
-  const std::vector<ToolPose> set = both(t);
+  const std::vector<ToolPose> set = both_ok(t);
   ASSERT_TRUE(server.publish(set));
   const std::uint64_t stamp = to_igtl_timestamp(t + kOffset);
   auto got = good.receive_until([&](const Received& r) {
@@ -324,7 +323,7 @@ TEST_F(ServerFault, BadSttBodiesAreAnsweredWithStatusOne) {
   EXPECT_EQ(second->body[0], 1);
   EXPECT_EQ(server_->stats().bad_body, 2u);
   // Streaming did not start: the next set brings TRANSFORMs only.
-  ASSERT_TRUE(server_->publish(both(8.0)));
+  ASSERT_TRUE(server_->publish(both_ok(8.0)));
   for (int k = 0; k < 4; ++k) {  // STATUS, TRANSFORM per tool
     auto m = raw.receive();
     ASSERT_TRUE(m);
@@ -352,7 +351,7 @@ TEST_F(ServerFault, Version2RequestsAreAnsweredWithVersion1) {
   ASSERT_TRUE(status);
   EXPECT_EQ(status->header.type, "STATUS");
   EXPECT_EQ(status->header.version, 1);
-  ASSERT_TRUE(server_->publish(both(10.0)));
+  ASSERT_TRUE(server_->publish(both_ok(10.0)));
   std::optional<RawClient::Message> tdata;
   for (int k = 0; k < 5 && !tdata; ++k) {
     auto m = raw.receive();

@@ -22,7 +22,6 @@ namespace hybridtrack::igtl {
 namespace {
 
 using namespace testing;
-constexpr double kOffset = 1700000000.0;
 
 const Eigen::Vector3d kStylusAt(10, 20, 30);
 const Eigen::Vector3d kProbeAt(-5, 15, 250);

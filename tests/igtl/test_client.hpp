@@ -373,6 +373,9 @@ class RawClient {
   int fd_ = -1;
 };
 
+/// The test server's UTC offset (s): pose time t goes on the wire as t + kOffset.
+inline constexpr double kOffset = 1700000000.0;
+
 /// Options of a test server: two tools, an ephemeral port, a UTC offset.
 inline ServerOptions test_options() {
   ServerOptions o;
@@ -380,7 +383,7 @@ inline ServerOptions test_options() {
   o.port = 0;
   o.device_names = {"StylusToReference", "ProbeToReference"};
   o.tracker_name = "hybridtrack";
-  o.utc_offset_s = 1700000000.0;
+  o.utc_offset_s = kOffset;
   return o;
 }
 

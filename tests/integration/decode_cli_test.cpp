@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "integration/cli_runner.hpp"
+#include "support/golden_frames.hpp"
 
 namespace hybridtrack::testing {
 namespace {
@@ -16,7 +17,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 
-const std::filesystem::path kInput = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
+using hybridtrack::testing::kIgstkCaptures;
 const std::string kHeader = "t,line,sensor,status,x,y,z,qw,qx,qy,qz,quality,note";
 
 class DecodeCli : public Cli {
@@ -39,9 +40,9 @@ class DecodeCli : public Cli {
 };
 
 TEST_F(DecodeCli, RealFobLog) {
-  if (!std::filesystem::is_directory(kInput)) GTEST_SKIP() << "no real captures at " << kInput;
-  const CliResult r =
-      run("decode fob " + (kInput / "flockofbirds_stream_03_21_2006.txt").string() + " --out " + path("fob.csv"));
+  if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real captures at " << kIgstkCaptures;
+  const CliResult r = run("decode fob " + (kIgstkCaptures / "flockofbirds_stream_03_21_2006.txt").string() + " --out " +
+                          path("fob.csv"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string csv = read("fob.csv");
   EXPECT_EQ(csv.substr(0, kHeader.size()), kHeader);
@@ -51,17 +52,17 @@ TEST_F(DecodeCli, RealFobLog) {
 }
 
 TEST_F(DecodeCli, RealFobLogWithARefusedMatrix) {
-  if (!std::filesystem::is_directory(kInput)) GTEST_SKIP() << "no real captures at " << kInput;
-  const CliResult r = run("decode fob " + (kInput / "flockofbirds_stream_06_06_2006.txt").string());
+  if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real captures at " << kIgstkCaptures;
+  const CliResult r = run("decode fob " + (kIgstkCaptures / "flockofbirds_stream_06_06_2006.txt").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("22 records (INVALID 1, OK 21), 1 problems"));
   EXPECT_THAT(r.output, HasSubstr("problem: line 54:"));
 }
 
 TEST_F(DecodeCli, RealNdiLog) {
-  if (!std::filesystem::is_directory(kInput)) GTEST_SKIP() << "no real captures at " << kInput;
+  if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real captures at " << kIgstkCaptures;
   const CliResult r =
-      run("decode ndi " + (kInput / "polaris_stream_03_31_2005_1.txt").string() + " --out " + path("ndi.csv"));
+      run("decode ndi " + (kIgstkCaptures / "polaris_stream_03_31_2005_1.txt").string() + " --out " + path("ndi.csv"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string csv = read("ndi.csv");
   EXPECT_EQ(rows_with(csv, "OUT_OF_VOLUME"), 762u);

@@ -16,7 +16,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-CsvTable table(const std::string& text, const std::string& name = "pairs.csv") {
+CsvTable pairs_table(const std::string& text, const std::string& name = "pairs.csv") {
   auto t = CsvTable::parse(text, name);
   EXPECT_TRUE(t) << t.error().message;
   return t ? *t : CsvTable();
@@ -45,10 +45,11 @@ double angle_between(const Eigen::Quaterniond& q, const Eigen::Quaterniond& expe
 // --- calibration pairs --------------------------------------------------------------------
 
 TEST(CalibrationPairsCsv, PositionsOnlyInAnyColumnOrder) {
-  auto p = calibration_pairs_from_table(table("opt_z,em_x,em_y,em_z,opt_x,opt_y\n"
-                                              "6,1,2,3,4,5\n"
-                                              "# a comment\n"
-                                              "-6.5,-1,-2,-3,-4,-5\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("opt_z,em_x,em_y,em_z,opt_x,opt_y\n"
+                                               "6,1,2,3,4,5\n"
+                                               "# a comment\n"
+                                               "-6.5,-1,-2,-3,-4,-5\n"));
   ASSERT_TRUE(p) << p.error().message;
   ASSERT_EQ(p->size(), 2u);
   EXPECT_EQ(p->p_em[0], Eigen::Vector3d(1, 2, 3));
@@ -64,10 +65,11 @@ TEST(CalibrationPairsCsv, PositionsOnlyInAnyColumnOrder) {
 
 TEST(CalibrationPairsCsv, AllEightOrientationColumnsGiveOrientations) {
   // 0.7071 has 4 decimals: within the text tolerance, and normalised on reading.
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z,"
-                                              "em_qw,em_qx,em_qy,em_qz,opt_qw,opt_qx,opt_qy,opt_qz\n"
-                                              "1,2,3,4,5,6,1,0,0,0,0.7071,0,0,0.7071\n"
-                                              "1,2,3,4,5,6,0,1,0,0,0.5,0.5,0.5,0.5\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z,"
+                                               "em_qw,em_qx,em_qy,em_qz,opt_qw,opt_qx,opt_qy,opt_qz\n"
+                                               "1,2,3,4,5,6,1,0,0,0,0.7071,0,0,0.7071\n"
+                                               "1,2,3,4,5,6,0,1,0,0,0.5,0.5,0.5,0.5\n"));
   ASSERT_TRUE(p) << p.error().message;
   ASSERT_TRUE(p->has_orientation());
   ASSERT_EQ(p->q_em.size(), 2u);
@@ -83,8 +85,9 @@ TEST(CalibrationPairsCsv, AllEightOrientationColumnsGiveOrientations) {
 
 TEST(CalibrationPairsCsv, OrientationIsUsedOnlyWhenAllEightColumnsArePresent) {
   // The EM orientation alone (and a partial optical one) is ignored, even when it is not a unit quaternion.
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z,em_qw,em_qx,em_qy,em_qz,opt_qw\n"
-                                              "1,2,3,4,5,6,2,0,0,0,1\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z,em_qw,em_qx,em_qy,em_qz,opt_qw\n"
+                                               "1,2,3,4,5,6,2,0,0,0,1\n"));
   ASSERT_TRUE(p) << p.error().message;
   EXPECT_FALSE(p->has_orientation());
   EXPECT_TRUE(p->q_opt.empty());
@@ -92,8 +95,9 @@ TEST(CalibrationPairsCsv, OrientationIsUsedOnlyWhenAllEightColumnsArePresent) {
 }
 
 TEST(CalibrationPairsCsv, ExtraColumnsAreIgnored) {
-  auto p = calibration_pairs_from_table(table("t,note,em_x,em_y,em_z,quality,opt_x,opt_y,opt_z,em_qw\n"
-                                              "0.5,left side,1,2,3,bad,4,5,6,x\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("t,note,em_x,em_y,em_z,quality,opt_x,opt_y,opt_z,em_qw\n"
+                                               "0.5,left side,1,2,3,bad,4,5,6,x\n"));
   ASSERT_TRUE(p) << p.error().message;
   ASSERT_EQ(p->size(), 1u);
   EXPECT_EQ(p->p_em[0], Eigen::Vector3d(1, 2, 3));
@@ -101,19 +105,21 @@ TEST(CalibrationPairsCsv, ExtraColumnsAreIgnored) {
 }
 
 TEST(CalibrationPairsCsv, SensorColumnIsKeptPerRow) {
-  auto p = calibration_pairs_from_table(table("sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
-                                              "stylus,1,2,3,4,5,6\n"
-                                              "reference,7,8,9,10,11,12\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
+                                               "stylus,1,2,3,4,5,6\n"
+                                               "reference,7,8,9,10,11,12\n"));
   ASSERT_TRUE(p) << p.error().message;
   EXPECT_EQ(p->sensor, (std::vector<std::string>{"stylus", "reference"}));
 }
 
 TEST(CalibrationPairsCsv, SensorFilterKeepsOnlyTheNamedSensorsRows) {
-  const CsvTable t = table("sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
-                           "stylus,1,2,3,4,5,6\n"
-                           "reference,7,8,9,10,11,12\n"
-                           "stylus,13,14,15,16,17,18\n"
-                           "probe,x,x,x,x,x,x\n");  // never parsed: filtered out
+  const CsvTable t = pairs_table(
+      "sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
+      "stylus,1,2,3,4,5,6\n"
+      "reference,7,8,9,10,11,12\n"
+      "stylus,13,14,15,16,17,18\n"
+      "probe,x,x,x,x,x,x\n");  // never parsed: filtered out
   auto stylus = calibration_pairs_from_table(t, sensors({"stylus"}));
   ASSERT_TRUE(stylus) << stylus.error().message;
   ASSERT_EQ(stylus->size(), 2u);
@@ -129,7 +135,7 @@ TEST(CalibrationPairsCsv, SensorFilterKeepsOnlyTheNamedSensorsRows) {
 }
 
 TEST(CalibrationPairsCsv, SensorFilterLeavingNoRowsNamesTheSensor) {
-  auto p = calibration_pairs_from_table(table("sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\nstylus,1,2,3,4,5,6\n"),
+  auto p = calibration_pairs_from_table(pairs_table("sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\nstylus,1,2,3,4,5,6\n"),
                                         sensors({"needle"}));
   ASSERT_FALSE(p);
   EXPECT_THAT(p.error().message, HasSubstr("needle"));
@@ -137,17 +143,19 @@ TEST(CalibrationPairsCsv, SensorFilterLeavingNoRowsNamesTheSensor) {
 }
 
 TEST(CalibrationPairsCsv, SensorFilterWithoutASensorColumnIsAnError) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n"), sensors({"stylus"}));
+  auto p =
+      calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n"), sensors({"stylus"}));
   ASSERT_FALSE(p);
   EXPECT_THAT(p.error().message, HasSubstr("'sensor' column"));
 }
 
 TEST(CalibrationPairsCsv, TimeRangeKeepsRowsWithinItInclusive) {
-  const CsvTable t = table("t,sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
-                           "0.0,stylus,1,1,1,1,1,1\n"
-                           "1.0,stylus,2,2,2,2,2,2\n"
-                           "2.0,reference,3,3,3,3,3,3\n"
-                           "3.0,stylus,4,4,4,4,4,4\n");
+  const CsvTable t = pairs_table(
+      "t,sensor,em_x,em_y,em_z,opt_x,opt_y,opt_z\n"
+      "0.0,stylus,1,1,1,1,1,1\n"
+      "1.0,stylus,2,2,2,2,2,2\n"
+      "2.0,reference,3,3,3,3,3,3\n"
+      "3.0,stylus,4,4,4,4,4,4\n");
   auto middle = calibration_pairs_from_table(t, time_range(1.0, 2.0));
   ASSERT_TRUE(middle) << middle.error().message;
   ASSERT_EQ(middle->size(), 2u);
@@ -167,23 +175,25 @@ TEST(CalibrationPairsCsv, TimeRangeKeepsRowsWithinItInclusive) {
 }
 
 TEST(CalibrationPairsCsv, TimeRangeWithoutATColumnIsAnError) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n"), time_range(0.0, 1.0));
+  auto p = calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n"),
+                                        time_range(0.0, 1.0));
   ASSERT_FALSE(p);
   EXPECT_EQ(p.error().code, ErrorCode::NotFound);
   EXPECT_THAT(p.error().message, HasSubstr("'t' column"));
 }
 
 TEST(CalibrationPairsCsv, NoRowsIsAnError) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n"));
+  auto p = calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n"));
   ASSERT_FALSE(p);
   EXPECT_THAT(p.error().message, HasSubstr("no calibration pairs"));
 }
 
 TEST(CalibrationPairsCsv, NonUnitQuaternionNamesTheLineAndColumns) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z,"
-                                              "em_qw,em_qx,em_qy,em_qz,opt_qw,opt_qx,opt_qy,opt_qz\n"
-                                              "1,2,3,4,5,6,1,0,0,0,1,0,0,0\n"
-                                              "1,2,3,4,5,6,1,0,0,0,0.9,0.1,0,0\n"));
+  auto p =
+      calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z,"
+                                               "em_qw,em_qx,em_qy,em_qz,opt_qw,opt_qx,opt_qy,opt_qz\n"
+                                               "1,2,3,4,5,6,1,0,0,0,1,0,0,0\n"
+                                               "1,2,3,4,5,6,1,0,0,0,0.9,0.1,0,0\n"));
   ASSERT_FALSE(p);
   EXPECT_EQ(p.error().code, ErrorCode::Parse);
   EXPECT_THAT(p.error().message, HasSubstr("pairs.csv: line 3"));
@@ -192,17 +202,17 @@ TEST(CalibrationPairsCsv, NonUnitQuaternionNamesTheLineAndColumns) {
 }
 
 TEST(CalibrationPairsCsv, MissingColumnIsListed) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y\n1,2,3,4,5\n"));
+  auto p = calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y\n1,2,3,4,5\n"));
   ASSERT_FALSE(p);
   EXPECT_EQ(p.error().code, ErrorCode::NotFound);
   EXPECT_THAT(p.error().message, HasSubstr("missing column 'opt_z'"));
-  auto q = calibration_pairs_from_table(table("em_y,em_z,opt_x,opt_y,opt_z\n2,3,4,5,6\n"));
+  auto q = calibration_pairs_from_table(pairs_table("em_y,em_z,opt_x,opt_y,opt_z\n2,3,4,5,6\n"));
   ASSERT_FALSE(q);
   EXPECT_THAT(q.error().message, HasSubstr("missing column 'em_x'"));
 }
 
 TEST(CalibrationPairsCsv, BadNumberNamesLineAndColumn) {
-  auto p = calibration_pairs_from_table(table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n1,2,3,4,nan,6\n"));
+  auto p = calibration_pairs_from_table(pairs_table("em_x,em_y,em_z,opt_x,opt_y,opt_z\n1,2,3,4,5,6\n1,2,3,4,nan,6\n"));
   ASSERT_FALSE(p);
   EXPECT_THAT(p.error().message, HasSubstr("line 3, column 'opt_y'"));
 }
@@ -228,7 +238,7 @@ TEST(CalibrationPairsCsv, ReadsAFileNamingItInErrors) {
 // --- EM readings --------------------------------------------------------------------------
 
 TEST(EmReadingsCsv, PositionsWithoutOrientation) {
-  auto r = em_readings_from_table(table("t,em_x,em_y,em_z,extra\n0.0,1,2,3,a\n0.025,4,5,6,b\n", "em.csv"));
+  auto r = em_readings_from_table(pairs_table("t,em_x,em_y,em_z,extra\n0.0,1,2,3,a\n0.025,4,5,6,b\n", "em.csv"));
   ASSERT_TRUE(r) << r.error().message;
   EXPECT_EQ(r->t_s, (std::vector<double>{0.0, 0.025}));
   ASSERT_EQ(r->p_em.size(), 2u);
@@ -239,7 +249,7 @@ TEST(EmReadingsCsv, PositionsWithoutOrientation) {
 
 TEST(EmReadingsCsv, PositionsWithOrientation) {
   auto r = em_readings_from_table(
-      table("t,em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz\n0.5,1,2,3,0.7071,0.7071,0,0\n", "em.csv"));
+      pairs_table("t,em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz\n0.5,1,2,3,0.7071,0.7071,0,0\n", "em.csv"));
   ASSERT_TRUE(r) << r.error().message;
   ASSERT_EQ(r->q_em.size(), 1u);
   EXPECT_LT(angle_between(r->q_em[0], Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))),
@@ -248,14 +258,15 @@ TEST(EmReadingsCsv, PositionsWithOrientation) {
 }
 
 TEST(EmReadingsCsv, ErrorsNameTheLineAndColumn) {
-  auto bad_q = em_readings_from_table(table("t,em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz\n0,1,2,3,1,1,0,0\n", "em.csv"));
+  auto bad_q =
+      em_readings_from_table(pairs_table("t,em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz\n0,1,2,3,1,1,0,0\n", "em.csv"));
   ASSERT_FALSE(bad_q);
   EXPECT_THAT(bad_q.error().message, HasSubstr("em.csv: line 2"));
   EXPECT_THAT(bad_q.error().message, HasSubstr("'em_qw'..'em_qz'"));
-  auto no_t = em_readings_from_table(table("em_x,em_y,em_z\n1,2,3\n", "em.csv"));
+  auto no_t = em_readings_from_table(pairs_table("em_x,em_y,em_z\n1,2,3\n", "em.csv"));
   ASSERT_FALSE(no_t);
   EXPECT_THAT(no_t.error().message, HasSubstr("missing column 't'"));
-  auto bad_t = em_readings_from_table(table("t,em_x,em_y,em_z\nnow,1,2,3\n", "em.csv"));
+  auto bad_t = em_readings_from_table(pairs_table("t,em_x,em_y,em_z\nnow,1,2,3\n", "em.csv"));
   ASSERT_FALSE(bad_t);
   EXPECT_THAT(bad_t.error().message, HasSubstr("column 't'"));
 }
@@ -265,10 +276,10 @@ TEST(EmReadingsCsv, ErrorsNameTheLineAndColumn) {
 constexpr const char* kHandEyeHeader = "em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz,opt_x,opt_y,opt_z,opt_qw,opt_qx,opt_qy,opt_qz";
 
 TEST(HandEyePairsCsv, ReadsBothPosesOfEachRow) {
-  auto h = hand_eye_pairs_from_table(table(std::string(kHandEyeHeader) +
-                                               "\n1,2,3,1,0,0,0,10,20,30,0.7071,0,0.7071,0\n"
-                                               "4,5,6,0,0,0,1,40,50,60,1,0,0,0\n",
-                                           "handeye.csv"));
+  auto h =
+      hand_eye_pairs_from_table(pairs_table(std::string(kHandEyeHeader) + "\n1,2,3,1,0,0,0,10,20,30,0.7071,0,0.7071,0\n"
+                                                                          "4,5,6,0,0,0,1,40,50,60,1,0,0,0\n",
+                                            "handeye.csv"));
   ASSERT_TRUE(h) << h.error().message;
   ASSERT_EQ(h->T_em_sensor.size(), 2u);
   ASSERT_EQ(h->T_opt_marker.size(), 2u);
@@ -298,7 +309,7 @@ TEST(HandEyePairsCsv, RequiresAllFourteenColumns) {
     header += '\n';
     header += row;
     header += '\n';
-    auto h = hand_eye_pairs_from_table(table(header, "handeye.csv"));
+    auto h = hand_eye_pairs_from_table(pairs_table(header, "handeye.csv"));
     ASSERT_FALSE(h) << "without " << columns[drop];
     EXPECT_EQ(h.error().code, ErrorCode::NotFound);
     EXPECT_THAT(h.error().message, HasSubstr("missing column '" + columns[drop] + "'"));
@@ -307,8 +318,8 @@ TEST(HandEyePairsCsv, RequiresAllFourteenColumns) {
 
 TEST(HandEyePairsCsv, NonUnitQuaternionIsNamed) {
   auto h = hand_eye_pairs_from_table(
-      table(std::string(kHandEyeHeader) + "\n1,2,3,1,0,0,0,10,20,30,1,0,0,0\n1,2,3,1.1,0,0,0,10,20,30,1,0,0,0\n",
-            "handeye.csv"));
+      pairs_table(std::string(kHandEyeHeader) + "\n1,2,3,1,0,0,0,10,20,30,1,0,0,0\n1,2,3,1.1,0,0,0,10,20,30,1,0,0,0\n",
+                  "handeye.csv"));
   ASSERT_FALSE(h);
   EXPECT_THAT(h.error().message, HasSubstr("handeye.csv: line 3"));
   EXPECT_THAT(h.error().message, HasSubstr("'em_qw'..'em_qz'"));

@@ -14,17 +14,16 @@
 #include <string_view>
 #include <vector>
 
-#include "support/allocation_probe.hpp"
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/io/plus_sequence.hpp"
 #include "hybridtrack/io/text_file.hpp"
 #include "io/temp_dir.hpp"
+#include "support/allocation_probe.hpp"
 
 namespace hybridtrack::io {
 namespace {
 
 using ::testing::HasSubstr;
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 /// Equal as doubles, or both NaN, with the same sign (0 and -0 differ).
 bool same_number(double a, double b) {
@@ -192,7 +191,7 @@ void write_session(RecordingWriter& writer, const Session& session, std::size_t 
   }
 }
 
-Recording read_ok(const std::filesystem::path& path) {
+Recording read_recording_ok(const std::filesystem::path& path) {
   auto recording = read_recording(path);
   EXPECT_TRUE(recording.has_value()) << (recording ? "" : recording.error().message);
   return recording ? *recording : Recording{};
@@ -241,7 +240,7 @@ TEST(RecordingRoundTrip, EverySampleAndPoseSetReadsBackExactly) {
     EXPECT_EQ(writer.dropped_poses(), 0u);
     ASSERT_TRUE(writer.close().has_value());
   }
-  const Recording recording = read_ok(path);
+  const Recording recording = read_recording_ok(path);
   EXPECT_EQ(recording.info, info);
   EXPECT_FALSE(recording.imported);
   EXPECT_FALSE(recording.truncated);
@@ -297,7 +296,7 @@ TEST(RecordingRoundTrip, InfoWithoutToolsEmptyTextAndNoUtc) {
     writer.add_sample(s);
     ASSERT_TRUE(writer.close().has_value());
   }
-  const Recording recording = read_ok(path);
+  const Recording recording = read_recording_ok(path);
   EXPECT_TRUE(std::isnan(recording.info.utc_start_s));
   RecordingInfo back = recording.info;
   back.utc_start_s = 0;
@@ -328,7 +327,7 @@ TEST(RecordingRoundTrip, BadPosesAreDroppedAndCounted) {
   EXPECT_EQ(writer.dropped_poses(), 2u);
   EXPECT_EQ(writer.frames(), 1u);
   ASSERT_TRUE(writer.close().has_value());
-  const Recording recording = read_ok(path);
+  const Recording recording = read_recording_ok(path);
   ASSERT_EQ(recording.events.size(), 1u);
   ASSERT_EQ(recording.events[0].poses.size(), 2u);
   expect_same_tool_pose(recording.events[0].poses[0], poses[0], "first");
@@ -382,7 +381,7 @@ TEST(RecordingRoundTrip, DestructorEndsTheOpenFrameAndMovesKeepOwnership) {
     second.add_sample(session.events[0].samples[1]);  // joins the open frame
     EXPECT_EQ(second.frames(), 1u);
   }
-  const Recording recording = read_ok(path);
+  const Recording recording = read_recording_ok(path);
   ASSERT_EQ(recording.events.size(), 1u);
   EXPECT_EQ(recording.events[0].samples.size(), 2u);
 }
@@ -496,7 +495,7 @@ TEST(RecordingCut, FileCutAnywhereReadsUpToItsLastCompleteFrame) {
     const bool from_file = checked % 25 == 0;
     if (from_file) {
       write_bytes(cut_path, part);
-      recording = read_ok(cut_path);
+      recording = read_recording_ok(cut_path);
       EXPECT_THAT(recording.truncation, HasSubstr("cut.igs.mha: cut short"));
       if (part.back() != '\n') {
         EXPECT_THAT(recording.truncation, HasSubstr("dropped line"));
@@ -523,14 +522,14 @@ TEST(RecordingCut, FileCutAnywhereReadsUpToItsLastCompleteFrame) {
   // Cut exactly after a frame: nothing dropped, still reported as cut short.
   const std::size_t after_frame = text->find("HybridtrackEvent = poses\n") + 25;
   write_bytes(cut_path, text->substr(0, after_frame));
-  const Recording clean_cut = read_ok(cut_path);
+  const Recording clean_cut = read_recording_ok(cut_path);
   EXPECT_TRUE(clean_cut.truncated);
   EXPECT_THAT(clean_cut.truncation, ::testing::Not(HasSubstr("dropped")));
   EXPECT_EQ(clean_cut.events.size(), 4u);  // frames 0-3
   // A strict reader refuses a line cut in two; read_recording recovers.
   write_bytes(cut_path, text->substr(0, after_frame + 40));  // into frame 4's second line
   EXPECT_FALSE(read_sequence_file(cut_path).has_value());
-  const Recording line_cut = read_ok(cut_path);
+  const Recording line_cut = read_recording_ok(cut_path);
   EXPECT_EQ(line_cut.events.size(), 4u);
   EXPECT_THAT(line_cut.truncation, HasSubstr("dropped line"));
   EXPECT_THAT(line_cut.truncation, HasSubstr("dropped frame 4: incomplete"));
@@ -739,7 +738,7 @@ class RecordingRealData : public ::testing::Test {
 };
 
 TEST_F(RecordingRealData, TransformInterpolationTestEdgeCases) {
-  const Recording recording = read_ok(dir_ / "TransformInterpolationTest.igs.mha");
+  const Recording recording = read_recording_ok(dir_ / "TransformInterpolationTest.igs.mha");
   EXPECT_TRUE(recording.imported);
   EXPECT_FALSE(recording.truncated);
   EXPECT_EQ(recording.skipped_frames, 0u);
@@ -774,13 +773,13 @@ TEST_F(RecordingRealData, TransformInterpolationTestEdgeCases) {
   ASSERT_GT(raw->size(), pixels + 100);
   const testing::TempDir tmp;
   write_bytes(tmp / "other_pixels.igs.mha", raw->substr(0, pixels) + std::string(7, '\xff') + "\n = \x01\n");
-  const Recording other = read_ok(tmp / "other_pixels.igs.mha");
+  const Recording other = read_recording_ok(tmp / "other_pixels.igs.mha");
   EXPECT_EQ(other.info.tools, recording.info.tools);
   expect_same_events(other.events, recording.events);
 }
 
 TEST_F(RecordingRealData, EightLandmarkPointsHas1000FramesOfStylusAndReference) {
-  const Recording recording = read_ok(dir_ / "EightLandmarkPointsTrackedForPhantomRegistration.igs.mha");
+  const Recording recording = read_recording_ok(dir_ / "EightLandmarkPointsTrackedForPhantomRegistration.igs.mha");
   EXPECT_TRUE(recording.imported);
   EXPECT_EQ(recording.info.tools, (std::vector<RecordingTool>{{"Reference", 0, {}}, {"Stylus", 1, {}}}));
   ASSERT_EQ(recording.events.size(), 1000u);
@@ -807,7 +806,7 @@ TEST_F(RecordingRealData, EveryTestImageImports) {
     if (!name.ends_with(".igs.mha")) continue;
     SCOPED_TRACE(name);
     ++files;
-    const Recording recording = read_ok(entry.path());
+    const Recording recording = read_recording_ok(entry.path());
     EXPECT_TRUE(recording.imported);
     EXPECT_FALSE(recording.truncated);
     EXPECT_FALSE(recording.info.tools.empty());
@@ -818,7 +817,7 @@ TEST_F(RecordingRealData, EveryTestImageImports) {
 }
 
 TEST_F(RecordingRealData, ImportedRecordingWrittenAgainReadsBackTheSame) {
-  const Recording imported = read_ok(dir_ / "EightLandmarkPointsTrackedForPhantomRegistration.igs.mha");
+  const Recording imported = read_recording_ok(dir_ / "EightLandmarkPointsTrackedForPhantomRegistration.igs.mha");
   ASSERT_FALSE(imported.events.empty());
   const testing::TempDir tmp;
   const auto path = tmp / "rewritten.igs.mha";
@@ -829,7 +828,7 @@ TEST_F(RecordingRealData, ImportedRecordingWrittenAgainReadsBackTheSame) {
     }
     ASSERT_TRUE(writer.close().has_value());
   }
-  const Recording back = read_ok(path);
+  const Recording back = read_recording_ok(path);
   EXPECT_FALSE(back.imported);
   RecordingInfo info = back.info;
   EXPECT_TRUE(std::isnan(info.utc_start_s));

@@ -15,7 +15,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-CsvTable table(const std::string& text, const std::string& name = "rec.csv") {
+CsvTable recording_table(const std::string& text, const std::string& name = "rec.csv") {
   auto t = CsvTable::parse(text, name);
   EXPECT_TRUE(t) << t.error().message;
   return t ? *t : CsvTable();
@@ -32,13 +32,13 @@ std::vector<std::size_t> lines_of(const SensorRecording& rec, const RecordedFram
 
 TEST(SensorRecordingCsv, ConsecutiveRowsWithTheSameTimeFormOneFrame) {
   auto rec =
-      sensor_recording_from_table(table("t,sensor,x,y,z,note\n"
-                                        "0.0,s1,1,2,3,a\n"
-                                        "0.0,s2,4,5,6,b\n"
-                                        "# a comment\n"
-                                        "0.025,s2,7,8,9,c\n"
-                                        "0.025,s1,10,11,12,d\n"
-                                        "0.05,s3,13,14,15,e\n"));
+      sensor_recording_from_table(recording_table("t,sensor,x,y,z,note\n"
+                                                  "0.0,s1,1,2,3,a\n"
+                                                  "0.0,s2,4,5,6,b\n"
+                                                  "# a comment\n"
+                                                  "0.025,s2,7,8,9,c\n"
+                                                  "0.025,s1,10,11,12,d\n"
+                                                  "0.05,s3,13,14,15,e\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   EXPECT_EQ(rec->sensor_names, (std::vector<std::string>{"s1", "s2", "s3"}));
   EXPECT_FALSE(rec->has_orientation);
@@ -67,9 +67,10 @@ TEST(SensorRecordingCsv, ConsecutiveRowsWithTheSameTimeFormOneFrame) {
 
 TEST(SensorRecordingCsv, TimesAreComparedAsNumbers) {
   // "0.10" and "0.1" are the same instant; a later equal time after another one starts a new frame.
-  auto rec = sensor_recording_from_table(table("sensor,t,x,y,z\ns1,0.10,1,2,3\ns2,0.1,1,2,3\ns1,1e-1,1,2,3\n"));
+  auto rec =
+      sensor_recording_from_table(recording_table("sensor,t,x,y,z\ns1,0.10,1,2,3\ns2,0.1,1,2,3\ns1,1e-1,1,2,3\n"));
   ASSERT_FALSE(rec);  // s1 twice in the same frame
-  auto ok = sensor_recording_from_table(table("sensor,t,x,y,z\ns1,0.10,1,2,3\ns2,0.1,1,2,3\ns1,0.2,1,2,3\n"));
+  auto ok = sensor_recording_from_table(recording_table("sensor,t,x,y,z\ns1,0.10,1,2,3\ns2,0.1,1,2,3\ns1,0.2,1,2,3\n"));
   ASSERT_TRUE(ok) << ok.error().message;
   ASSERT_EQ(ok->frames.size(), 2u);
   EXPECT_EQ(ok->frames[0].count, 2u);
@@ -77,11 +78,11 @@ TEST(SensorRecordingCsv, TimesAreComparedAsNumbers) {
 
 TEST(SensorRecordingCsv, MissingReadingsAreKeptAsInvalid) {
   auto rec =
-      sensor_recording_from_table(table("t,sensor,x,y,z\n"
-                                        "0,s1,1,2,3\n"
-                                        "0,s2,,,\n"
-                                        "1,s1,nan,NaN,nan\n"
-                                        "1,s2,4,5,6\n"));
+      sensor_recording_from_table(recording_table("t,sensor,x,y,z\n"
+                                                  "0,s1,1,2,3\n"
+                                                  "0,s2,,,\n"
+                                                  "1,s1,nan,NaN,nan\n"
+                                                  "1,s2,4,5,6\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   ASSERT_EQ(rec->readings.size(), 4u);
   ASSERT_EQ(rec->frames.size(), 2u);
@@ -97,11 +98,11 @@ TEST(SensorRecordingCsv, MissingReadingsAreKeptAsInvalid) {
 
 TEST(SensorRecordingCsv, OrientationAndQualityAreReadWhenTheirColumnsArePresent) {
   auto rec =
-      sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz,quality\n"
-                                        "0,s1,1,2,3,0.7071,0,0,0.7071,0.12\n"
-                                        "0,s2,4,5,6,1,0,0,0,\n"
-                                        "1,s1,,,,,,,,0.9\n"
-                                        "1,s2,4,5,6,nan,nan,nan,nan,nan\n"));
+      sensor_recording_from_table(recording_table("t,sensor,x,y,z,qw,qx,qy,qz,quality\n"
+                                                  "0,s1,1,2,3,0.7071,0,0,0.7071,0.12\n"
+                                                  "0,s2,4,5,6,1,0,0,0,\n"
+                                                  "1,s1,,,,,,,,0.9\n"
+                                                  "1,s2,4,5,6,nan,nan,nan,nan,nan\n"));
   ASSERT_TRUE(rec) << rec.error().message;
   EXPECT_TRUE(rec->has_orientation);
   EXPECT_TRUE(rec->has_quality);
@@ -157,7 +158,7 @@ TEST(SensorRecordingCsv, ReadsAFileAndNamesItInErrors) {
 // --- errors -------------------------------------------------------------------------------
 
 TEST(SensorRecordingCsv, DecreasingTimeNamesTheLineAndBothTimes) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z\n0,s1,1,2,3\n0.5,s1,1,2,3\n0.25,s1,1,2,3\n"));
+  auto rec = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,s1,1,2,3\n0.5,s1,1,2,3\n0.25,s1,1,2,3\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::Parse);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: line 4, column 't'"));
@@ -165,7 +166,7 @@ TEST(SensorRecordingCsv, DecreasingTimeNamesTheLineAndBothTimes) {
 }
 
 TEST(SensorRecordingCsv, SensorTwiceInAFrameNamesItAndTheLines) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z\n0,s1,1,2,3\n0,s2,1,2,3\n0,s1,4,5,6\n"));
+  auto rec = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,s1,1,2,3\n0,s2,1,2,3\n0,s1,4,5,6\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::Parse);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: line 4"));
@@ -174,39 +175,39 @@ TEST(SensorRecordingCsv, SensorTwiceInAFrameNamesItAndTheLines) {
 }
 
 TEST(SensorRecordingCsv, BadNumberNamesLineColumnAndValue) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z\n0,s1,1,2,3\n1,s1,1,abc,3\n"));
+  auto rec = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,s1,1,2,3\n1,s1,1,abc,3\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::Parse);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: line 3, column 'y': 'abc'"));
-  auto inf = sensor_recording_from_table(table("t,sensor,x,y,z\n0,s1,1,2,inf\n"));
+  auto inf = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,s1,1,2,inf\n"));
   ASSERT_FALSE(inf);
   EXPECT_THAT(inf.error().message, HasSubstr("line 2, column 'z': 'inf' is not a finite number"));
-  auto bad_t = sensor_recording_from_table(table("t,sensor,x,y,z\nnan,s1,1,2,3\n"));
+  auto bad_t = sensor_recording_from_table(recording_table("t,sensor,x,y,z\nnan,s1,1,2,3\n"));
   ASSERT_FALSE(bad_t);
   EXPECT_THAT(bad_t.error().message, HasSubstr("line 2, column 't': 'nan'"));
-  auto bad_quality = sensor_recording_from_table(table("t,sensor,x,y,z,quality\n0,s1,1,2,3,high\n"));
+  auto bad_quality = sensor_recording_from_table(recording_table("t,sensor,x,y,z,quality\n0,s1,1,2,3,high\n"));
   ASSERT_FALSE(bad_quality);
   EXPECT_THAT(bad_quality.error().message, HasSubstr("line 2, column 'quality': 'high'"));
-  auto bad_q = sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,zero,0\n"));
+  auto bad_q = sensor_recording_from_table(recording_table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,zero,0\n"));
   ASSERT_FALSE(bad_q);
   EXPECT_THAT(bad_q.error().message, HasSubstr("line 2, column 'qy': 'zero'"));
 }
 
 TEST(SensorRecordingCsv, PartlyMissingCellsAreErrors) {
-  auto p = sensor_recording_from_table(table("t,sensor,x,y,z\n0,s1,1,,3\n"));
+  auto p = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,s1,1,,3\n"));
   ASSERT_FALSE(p);
   EXPECT_THAT(p.error().message, HasSubstr("rec.csv: line 2, columns 'x','y','z': '1', '', '3'"));
-  auto q = sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,nan,0,0\n"));
+  auto q = sensor_recording_from_table(recording_table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,nan,0,0\n"));
   ASSERT_FALSE(q);
   EXPECT_THAT(q.error().message, HasSubstr("rec.csv: line 2, columns 'qw'..'qz': '1', 'nan', '0', '0'"));
-  auto name = sensor_recording_from_table(table("t,sensor,x,y,z\n0,,1,2,3\n"));
+  auto name = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n0,,1,2,3\n"));
   ASSERT_FALSE(name);
   EXPECT_THAT(name.error().message, HasSubstr("rec.csv: line 2, column 'sensor': the sensor name is empty"));
 }
 
 TEST(SensorRecordingCsv, NonUnitQuaternionNamesTheLineAndValues) {
-  auto rec =
-      sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,0,0\n0,s2,1,2,3,0.9,0.1,0,0\n"));
+  auto rec = sensor_recording_from_table(
+      recording_table("t,sensor,x,y,z,qw,qx,qy,qz\n0,s1,1,2,3,1,0,0,0\n0,s2,1,2,3,0.9,0.1,0,0\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::Parse);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: line 3, columns 'qw'..'qz'"));
@@ -227,7 +228,7 @@ TEST(SensorRecordingCsv, MissingRequiredColumnIsNamed) {
     }
     std::string text = header;
     text.append("\n").append(row).append("\n");
-    auto rec = sensor_recording_from_table(table(text));
+    auto rec = sensor_recording_from_table(recording_table(text));
     ASSERT_FALSE(rec) << "without " << columns[drop];
     EXPECT_EQ(rec.error().code, ErrorCode::NotFound);
     EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: missing column '" + columns[drop] + "'"));
@@ -235,14 +236,14 @@ TEST(SensorRecordingCsv, MissingRequiredColumnIsNamed) {
 }
 
 TEST(SensorRecordingCsv, PartialQuaternionColumnsAreAnError) {
-  auto rec = sensor_recording_from_table(table("t,sensor,x,y,z,qw,qx,qy\n0,s1,1,2,3,1,0,0\n"));
+  auto rec = sensor_recording_from_table(recording_table("t,sensor,x,y,z,qw,qx,qy\n0,s1,1,2,3,1,0,0\n"));
   ASSERT_FALSE(rec);
   EXPECT_EQ(rec.error().code, ErrorCode::NotFound);
   EXPECT_THAT(rec.error().message, HasSubstr("rec.csv: has orientation column(s) 'qw', 'qx', 'qy' but not 'qz'"));
 }
 
 TEST(SensorRecordingCsv, FileWithoutDataRowsIsAnError) {
-  auto header_only = sensor_recording_from_table(table("t,sensor,x,y,z\n# nothing recorded\n"));
+  auto header_only = sensor_recording_from_table(recording_table("t,sensor,x,y,z\n# nothing recorded\n"));
   ASSERT_FALSE(header_only);
   EXPECT_THAT(header_only.error().message, HasSubstr("rec.csv: no data rows"));
   testing::TempDir dir;

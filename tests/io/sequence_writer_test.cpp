@@ -38,7 +38,7 @@ SequenceWriter create_ok(const std::filesystem::path& path, const Header& extra 
   return std::move(*writer);
 }
 
-SequenceFile read_ok(const std::filesystem::path& path) {
+SequenceFile read_sequence_ok(const std::filesystem::path& path) {
   auto file = read_sequence_file(path);
   EXPECT_TRUE(file.has_value()) << (file ? "" : file.error().message);
   return file ? *file : SequenceFile{};
@@ -78,7 +78,7 @@ TEST(SequenceWriter, NewFileIsAValidSequenceWithoutFrames) {
   EXPECT_EQ(writer.flushed_frames(), 0u);
   EXPECT_EQ(writer.path(), path);
 
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   EXPECT_TRUE(file.frames.empty());
   ASSERT_GE(file.header.size(), 14u);
   EXPECT_EQ(file.header.front(), (std::pair<std::string, std::string>{"ObjectType", "Image"}));
@@ -122,12 +122,12 @@ TEST(SequenceWriter, EveryFlushGivesExactlyTheFlushedFrames) {
     // A frame still open at the flush is not written, and does not disturb the others.
     writer.begin_frame();
     writer.add_field("Open", "not yet");
-    EXPECT_EQ(read_ok(path).frames.size(), flushed) << "nothing new before the flush";
+    EXPECT_EQ(read_sequence_ok(path).frames.size(), flushed) << "nothing new before the flush";
     auto result = writer.flush();
     ASSERT_TRUE(result.has_value()) << result.error().message;
     flushed = expected.size();
     EXPECT_EQ(writer.flushed_frames(), flushed);
-    const SequenceFile file = read_ok(path);
+    const SequenceFile file = read_sequence_ok(path);
     EXPECT_EQ(file.frames, expected) << "after " << expected.size() << " frames";
     EXPECT_EQ(file.header_value("DimSize"), fmt::format("0 0 {}", expected.size()));
     EXPECT_EQ(raw_dimsize_line(path).size(), 24u) << raw_dimsize_line(path);
@@ -139,8 +139,8 @@ TEST(SequenceWriter, EveryFlushGivesExactlyTheFlushedFrames) {
   }
   auto closed = writer.close();
   ASSERT_TRUE(closed.has_value()) << closed.error().message;
-  EXPECT_EQ(read_ok(path).frames, expected);
-  EXPECT_EQ(read_ok(path).header_value("DimSize"), fmt::format("0 0 {}", expected.size()));
+  EXPECT_EQ(read_sequence_ok(path).frames, expected);
+  EXPECT_EQ(read_sequence_ok(path).header_value("DimSize"), fmt::format("0 0 {}", expected.size()));
 }
 
 TEST(SequenceWriter, NumbersAreTheShortestTextThatReadsBackExactly) {
@@ -165,7 +165,7 @@ TEST(SequenceWriter, NumbersAreTheShortestTextThatReadsBackExactly) {
     writer.end_frame();
     ASSERT_TRUE(writer.close().has_value());
   }
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   ASSERT_EQ(file.frames.size(), 1u);
   ASSERT_EQ(file.frames[0].fields.size(), values.size());
   for (std::size_t i = 0; i < values.size(); ++i) {
@@ -201,7 +201,7 @@ TEST(SequenceWriter, MatrixIsRowMajorAndExact) {
     writer.end_frame();
     ASSERT_TRUE(writer.close().has_value());
   }
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   ASSERT_EQ(file.frames.size(), 1u);
   // Row-major: the translation is the 4th, 8th and 12th number, the last row 0 0 0 1.
   const std::string stylus(*file.frames[0].field("StylusToTrackerTransform"));
@@ -240,7 +240,7 @@ TEST(SequenceWriter, FieldTextIsMadeSafeAndEmptyFramesAreNotCounted) {
   EXPECT_EQ(writer.frames(), 2u);
   ASSERT_TRUE(writer.flush().has_value());
 
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   ASSERT_EQ(file.frames.size(), 2u);
   EXPECT_EQ(file.frames[0].index, 0u);
   EXPECT_EQ(file.frames[0].fields,
@@ -344,7 +344,7 @@ TEST(SequenceWriter, FailedFlushKeepsTheFramesAndALaterFlushWritesThem) {
   auto retried = writer.flush();
   ASSERT_TRUE(retried.has_value()) << retried.error().message;
   EXPECT_EQ(writer.flushed_frames(), 300u);
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   ASSERT_EQ(file.frames.size(), 300u);
   for (std::size_t i = 0; i < 300; ++i) {
     EXPECT_EQ(file.frames[i].index, i);
@@ -397,7 +397,7 @@ TEST(SequenceWriter, WhileWritesFailTheBacklogIsBoundedAndTheDroppedFramesAreCou
   EXPECT_EQ(writer.flushed_frames(), kept);
   add(next++);
   ASSERT_TRUE(writer.flush().has_value());
-  const SequenceFile file = read_ok(path);
+  const SequenceFile file = read_sequence_ok(path);
   ASSERT_EQ(file.frames.size(), kept + 1);
   for (std::size_t i = 0; i < file.frames.size(); ++i) EXPECT_EQ(file.frames[i].index, i);  // no gap in the indices
   EXPECT_EQ(file.frames.back().field("Timestamp"), "80");  // frames 48..79 were dropped
@@ -420,7 +420,7 @@ TEST(SequenceWriter, CloseIsIdempotentAndTheDestructorFlushes) {
     EXPECT_EQ(after.error().code, ErrorCode::Io);
     EXPECT_THAT(after.error().message, HasSubstr("closed"));
   }
-  EXPECT_EQ(read_ok(path).frames.size(), 2u);
+  EXPECT_EQ(read_sequence_ok(path).frames.size(), 2u);
 
   const auto moved_path = dir / "moved.igs.mha";
   {
@@ -433,7 +433,7 @@ TEST(SequenceWriter, CloseIsIdempotentAndTheDestructorFlushes) {
     EXPECT_EQ(second.frames(), 2u);
     // No flush, no close: the destructor of `second` writes both; `first` owns nothing.
   }
-  const SequenceFile file = read_ok(moved_path);
+  const SequenceFile file = read_sequence_ok(moved_path);
   ASSERT_EQ(file.frames.size(), 2u);
   EXPECT_EQ(file.frames[1].field("Timestamp"), "2");
 }

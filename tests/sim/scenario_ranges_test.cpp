@@ -33,11 +33,6 @@ Stats stats(std::vector<double> v) {
   return s;
 }
 
-Eigen::Vector3d point(const io::CsvTable& t, std::size_t row, const std::string& prefix) {
-  return {*t.number(row, *t.column(prefix + "x")), *t.number(row, *t.column(prefix + "y")),
-          *t.number(row, *t.column(prefix + "z"))};
-}
-
 class ScenarioRun : public ::testing::Test {
  protected:
   static std::filesystem::path run(const std::string& name) {
@@ -70,12 +65,12 @@ TEST_F(ScenarioRun, PaperLabReproducesThePapersRanges) {
   for (std::size_t r = 0; r < pairs->row_count(); ++r) {
     const std::string& sensor = pairs->cell(r, sensor_col);
     if (sensor == "stylus") {
-      em.push_back(point(*pairs, r, "em_"));
-      opt.push_back(point(*pairs, r, "opt_"));
+      em.push_back(testing::csv_point(*pairs, r, "em_"));
+      opt.push_back(testing::csv_point(*pairs, r, "opt_"));
     } else if (sensor == "plate.s1") {
-      plate1[pairs->cell(r, dwell_col)] = point(*pairs, r, "em_");
+      plate1[pairs->cell(r, dwell_col)] = testing::csv_point(*pairs, r, "em_");
     } else if (sensor == "plate.s2") {
-      plate2[pairs->cell(r, dwell_col)] = point(*pairs, r, "em_");
+      plate2[pairs->cell(r, dwell_col)] = testing::csv_point(*pairs, r, "em_");
     }
   }
   ASSERT_EQ(em.size(), 125u);
@@ -121,13 +116,13 @@ TEST_F(ScenarioRun, PaperLabReproducesThePapersRanges) {
     if (emcsv->cell(r, s_col) != "plate.s1") continue;
     const double t = *emcsv->number(r, t_col);
     if (t >= 456.5 && t <= 459.5) {
-      reference += point(*emcsv, r, "");
+      reference += testing::csv_point(*emcsv, r, "");
       ++n_ref;
     }
     const double k = (t - 460.0) / 2.0;  // rod pose k: 1 s move, then dwell from 460 + 2k + 1
     const auto pose = static_cast<std::size_t>(std::floor(k));
     if (k >= 0.0 && pose < 100 && k - std::floor(k) > 0.55 && k - std::floor(k) < 0.95) {
-      sum[pose] += point(*emcsv, r, "");
+      sum[pose] += testing::csv_point(*emcsv, r, "");
       ++count[pose];
     }
   }
@@ -173,8 +168,9 @@ TEST_F(ScenarioRun, OrCaseOccludesAboutAThirdAndTiltsTheTable) {
   ASSERT_TRUE(frames_csv);
   const auto pose_at_row = [&](std::size_t r) {
     const auto& t = *frames_csv;
-    return *Pose::from_quaternion(Eigen::Quaterniond(*t.number(r, 5), *t.number(r, 6), *t.number(r, 7), *t.number(r, 8)),
-                                  point(t, r, ""), kTextRotationTolerance);
+    return *Pose::from_quaternion(
+        Eigen::Quaterniond(*t.number(r, 5), *t.number(r, 6), *t.number(r, 7), *t.number(r, 8)),
+        testing::csv_point(t, r, ""), kTextRotationTolerance);
   };
   const Pose before = pose_at_row(4190);  // t = 419 s
   const Pose after = pose_at_row(4300);   // t = 430 s

@@ -29,15 +29,10 @@ namespace {
 constexpr double kSweepBeginS = 664.0;
 constexpr double kSweepEndS = 994.0;
 
-Eigen::Vector3d point(const io::CsvTable& t, std::size_t row, const std::string& prefix) {
-  return {*t.number(row, *t.column(prefix + "x")), *t.number(row, *t.column(prefix + "y")),
-          *t.number(row, *t.column(prefix + "z"))};
-}
-
 Pose pose(const io::CsvTable& t, std::size_t row, const std::string& prefix) {
   const Eigen::Quaterniond q(*t.number(row, *t.column(prefix + "qw")), *t.number(row, *t.column(prefix + "qx")),
                              *t.number(row, *t.column(prefix + "qy")), *t.number(row, *t.column(prefix + "qz")));
-  return *Pose::from_quaternion(q, point(t, row, prefix), kTextRotationTolerance);
+  return *Pose::from_quaternion(q, testing::csv_point(t, row, prefix), kTextRotationTolerance);
 }
 
 /// One paper-lab run shared by the tests of this suite; the world stays for its truth.
@@ -115,12 +110,14 @@ TEST_F(PaperLabFiles, HandEyeHasOneRowPerDwellAndSensorWithTheMarkerPose) {
         world_->scene().tools[tool].em_sensors[world_->em_sensors()[sensor].sensor_in_tool].T_tool_sensor;
     ASSERT_EQ(pairs_->cell(r, *pairs_->column("sensor")), name);
     ASSERT_EQ(pairs_->cell(r, *pairs_->column("dwell")), he.cell(r, dwell_col));
-    EXPECT_LT(((T_opt_tool * T_tool_sensor).translation() - point(*pairs_, r, "opt_")).norm(), 2e-3) << "row " << r;
+    EXPECT_LT(((T_opt_tool * T_tool_sensor).translation() - testing::csv_point(*pairs_, r, "opt_")).norm(), 2e-3)
+        << "row " << r;
     // em_* is the averaged device reading of the sensor, the same as pairs.csv's.
     for (const char* c : {"em_x", "em_y", "em_z", "em_qw", "em_qx", "em_qy", "em_qz", "em_samples", "opt_samples"}) {
       EXPECT_EQ(he.cell(r, *he.column(c)), pairs_->cell(r, *pairs_->column(c))) << "row " << r << " " << c;
     }
-    em_error_mm[name].push_back((point(he, r, "em_") - world_->T_em_sensor(sensor, t).translation()).norm());
+    em_error_mm[name].push_back(
+        (testing::csv_point(he, r, "em_") - world_->T_em_sensor(sensor, t).translation()).norm());
   }
   // One row per stylus grid node and per plate pose and sensor, each dwell once.
   ASSERT_EQ(dwells.size(), 3u);
@@ -197,7 +194,8 @@ TEST_F(PaperLabFiles, FreehandKeepsSlowMotionOutsideDwellsAndHolds) {
     // t is the instant the EM device measured (a cycle of its 144 Hz clock, no latency),
     // and true_em_* the sensor's truth then.
     EXPECT_NEAR(t * 144.0, std::round(t * 144.0), 1e-3) << "row " << r;
-    EXPECT_LT((point(fh, r, "true_em_") - world_->T_em_sensor(sensor, t).translation()).norm(), 2e-3) << "row " << r;
+    EXPECT_LT((testing::csv_point(fh, r, "true_em_") - world_->T_em_sensor(sensor, t).translation()).norm(), 2e-3)
+        << "row " << r;
     // Never in a dwell (pairs.csv has those).
     for (const Dwell& d : world_->scene().tools[tool].T_world_tool.dwells()) {
       ASSERT_FALSE(t >= d.t_begin_s && t <= d.t_end_s) << "row " << r << " t " << t << " in dwell " << d.index;

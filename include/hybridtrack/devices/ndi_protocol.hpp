@@ -230,6 +230,17 @@ inline constexpr std::uint32_t kOutOfVolume = 0x40;
 inline constexpr std::uint32_t kPartiallyOutOfVolume = 0x80;
 }  // namespace ndi_port_status
 
+/// Start bytes of binary replies as they arrive: the 16-bit words 0xA5C4 (BX) and 0xA5C8
+/// (BX2), little-endian.
+namespace ndi_binary_start {
+inline constexpr std::uint8_t kBx = 0xC4;      ///< first byte of a BX reply
+inline constexpr std::uint8_t kBx2 = 0xC8;     ///< first byte of a BX2 reply
+inline constexpr std::uint8_t kSecond = 0xA5;  ///< second byte of both
+}  // namespace ndi_binary_start
+
+/// Baud rate of the serial port after power-up or a serial break.
+inline constexpr int kNdiResetBaud = 9600;
+
 /// The state of one handle in a tracking reply.
 enum class NdiHandleStatus : std::uint8_t {
   Valid,        ///< a transformation follows (BX 0x01)
