@@ -16,12 +16,10 @@
 
 #include "hybridtrack/devices/capture_log.hpp"
 #include "support/golden_frames.hpp"
-#include "support/hex_bytes.hpp"
 
 namespace hybridtrack::devices {
 namespace {
 
-using hybridtrack::testing::from_hex;
 using hybridtrack::testing::kGoldenBx;
 using hybridtrack::testing::kGoldenFob;
 
