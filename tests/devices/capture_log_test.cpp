@@ -1,5 +1,4 @@
 #include "hybridtrack/devices/capture_log.hpp"
-#include "support/hex_bytes.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,8 +11,13 @@
 #include <string_view>
 #include <vector>
 
+#include "support/golden_frames.hpp"
+#include "support/hex_bytes.hpp"
+
 namespace hybridtrack::devices {
 namespace {
+
+using hybridtrack::testing::kIgstkCaptures;
 
 using hybridtrack::testing::bytes_of;
 
@@ -199,15 +203,13 @@ TEST(CaptureLogErrors, DirectoryIsIo) {
 class CaptureLogRealData : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
-    if (!std::filesystem::is_directory(dir_)) GTEST_SKIP() << "no real data in " << dir_;
+    if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real data in " << kIgstkCaptures;
   }
   CaptureLog read(std::string_view name) {
-    auto log = read_capture_log(dir_ / name);
+    auto log = read_capture_log(kIgstkCaptures / name);
     EXPECT_TRUE(log.has_value()) << (log ? "" : log.error().message);
     return log ? *log : CaptureLog{};
   }
-  std::filesystem::path dir_;
 };
 
 struct LogFigures {
@@ -232,7 +234,7 @@ constexpr std::array<LogFigures, 9> kExpected{{
 
 TEST_F(CaptureLogRealData, EveryStreamFileParsesInOrder) {
   std::size_t files = 0;
-  for (const auto& item : std::filesystem::directory_iterator(dir_)) {
+  for (const auto& item : std::filesystem::directory_iterator(kIgstkCaptures)) {
     const std::string name = item.path().filename().string();
     if (name.find("_stream_") == std::string::npos || item.path().extension() != ".txt") continue;
     SCOPED_TRACE(name);

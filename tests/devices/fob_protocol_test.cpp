@@ -28,9 +28,12 @@
 #include "hybridtrack/devices/fob_framer.hpp"
 #include "hybridtrack/devices/fob_record.hpp"
 #include "support/allocation_probe.hpp"
+#include "support/golden_frames.hpp"
 
 namespace hybridtrack::devices {
 namespace {
+
+using hybridtrack::testing::kIgstkCaptures;
 
 using ::testing::ElementsAre;
 using ::testing::ElementsAreArray;
@@ -817,13 +820,12 @@ struct Figures {
 class FobRealCaptures : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(HYBRIDTRACK_REALDATA_DIR) / "igstk" / "Input";
-    if (!std::filesystem::is_directory(dir_)) GTEST_SKIP() << "no real data in " << dir_;
+    if (!std::filesystem::is_directory(kIgstkCaptures)) GTEST_SKIP() << "no real data in " << kIgstkCaptures;
   }
 
   /// Walks the log, checks every record and returns its figures.
   Figures walk(std::string_view name, CaptureWalk& w) {
-    const auto log = read_capture_log(dir_ / name);
+    const auto log = read_capture_log(kIgstkCaptures / name);
     EXPECT_TRUE(log.has_value()) << (log ? "" : log.error().message);
     if (!log) return {};
     w.walk(*log);
@@ -911,8 +913,6 @@ class FobRealCaptures : public ::testing::Test {
     const auto other = Pose::from_rotation(svd.matrixU() * svd.matrixV().transpose(), a->translation());
     return {rotation_distance_deg(*a, *b), rotation_distance_deg(*other, *b), translation_distance_mm(*a, *b)};
   }
-
-  std::filesystem::path dir_;
 };
 
 TEST_F(FobRealCaptures, PositionQuaternionLog_03_21_2006) {
