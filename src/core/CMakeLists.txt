@@ -4,6 +4,7 @@ hybridtrack_module(core
     pose.cpp
     sample.cpp
     statistics.cpp
+    tool_definition.cpp
     tracking_status.cpp
   DEPS
     Eigen3::Eigen

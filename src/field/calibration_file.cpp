@@ -89,6 +89,93 @@ Result<FitReport> fit_from_json(const json& j, std::string_view path) {
   return f;
 }
 
+json device_figure_json(const DeviceFigure& f) {
+  return json{{"value", figure(f.value)}, {"sd", figure(f.sd)}, {"measured", f.measured}, {"samples", f.samples}};
+}
+
+Result<DeviceFigure> device_figure_from_json(const json& obj, std::string_view key, std::string_view path) {
+  auto m = jf::member(obj, key, path);
+  if (!m) return std::unexpected(m.error());
+  const std::string here = jf::join(path, key);
+  DeviceFigure f;
+  auto value = figure_at(**m, "value", here);
+  if (!value) return std::unexpected(value.error());
+  f.value = *value;
+  auto sd = figure_at(**m, "sd", here);
+  if (!sd) return std::unexpected(sd.error());
+  f.sd = *sd;
+  auto measured = jf::bool_at(**m, "measured", here);
+  if (!measured) return std::unexpected(measured.error());
+  f.measured = *measured;
+  auto samples = jf::count_at(**m, "samples", here);
+  if (!samples) return std::unexpected(samples.error());
+  f.samples = *samples;
+  return f;
+}
+
+json device_figures_json(const std::optional<DeviceFigures>& d) {
+  if (!d) return nullptr;
+  const EmJitterLaw& e = d->em_jitter;
+  return json{{"kind", d->kind},
+              {"serial", d->serial},
+              {"latency_s", device_figure_json(d->latency_s)},
+              {"jitter_mm", device_figure_json(d->jitter_mm)},
+              {"em_jitter", json{{"sigma_ref_mm", e.sigma_ref_mm},
+                                 {"range_ref_mm", e.range_ref_mm},
+                                 {"exponent", e.exponent},
+                                 {"floor_mm", e.floor_mm},
+                                 {"orientation_sigma_ref_deg", e.orientation_sigma_ref_deg},
+                                 {"orientation_exponent", e.orientation_exponent},
+                                 {"measured", e.measured},
+                                 {"dwells", e.dwells}}}};
+}
+
+Result<std::optional<DeviceFigures>> device_figures_from_json(const json& devices, std::string_view key) {
+  auto m = jf::member(devices, key, "devices");
+  if (!m) return std::unexpected(m.error());
+  if ((*m)->is_null()) return std::optional<DeviceFigures>{};
+  const std::string path = jf::join("devices", key);
+  const json& d = **m;
+  DeviceFigures out;
+  auto kind = jf::string_at(d, "kind", path);
+  if (!kind) return std::unexpected(kind.error());
+  out.kind = *kind;
+  auto serial = jf::string_at(d, "serial", path);
+  if (!serial) return std::unexpected(serial.error());
+  out.serial = *serial;
+  auto latency = device_figure_from_json(d, "latency_s", path);
+  if (!latency) return std::unexpected(latency.error());
+  out.latency_s = *latency;
+  auto jitter = device_figure_from_json(d, "jitter_mm", path);
+  if (!jitter) return std::unexpected(jitter.error());
+  out.jitter_mm = *jitter;
+  auto law = jf::member(d, "em_jitter", path);
+  if (!law) return std::unexpected(law.error());
+  const std::string law_path = jf::join(path, "em_jitter");
+  EmJitterLaw& e = out.em_jitter;
+  for (const auto& [name, field] : {std::pair{"sigma_ref_mm", &e.sigma_ref_mm}, std::pair{"range_ref_mm", &e.range_ref_mm},
+                                    std::pair{"exponent", &e.exponent}, std::pair{"floor_mm", &e.floor_mm},
+                                    std::pair{"orientation_sigma_ref_deg", &e.orientation_sigma_ref_deg},
+                                    std::pair{"orientation_exponent", &e.orientation_exponent}}) {
+    auto v = jf::number_at(**law, name, law_path);
+    if (!v) return std::unexpected(v.error());
+    *field = *v;
+  }
+  if (!(e.sigma_ref_mm > 0.0 && e.range_ref_mm > 0.0 && e.floor_mm > 0.0 && e.orientation_sigma_ref_deg > 0.0 &&
+        e.exponent >= 0.0 && e.orientation_exponent >= 0.0)) {
+    return fail(ErrorCode::Parse, fmt::format("{}: the jitter law needs sigma_ref_mm, range_ref_mm, floor_mm and "
+                                              "orientation_sigma_ref_deg > 0 and exponents >= 0",
+                                              law_path));
+  }
+  auto measured = jf::bool_at(**law, "measured", law_path);
+  if (!measured) return std::unexpected(measured.error());
+  e.measured = *measured;
+  auto dwells = jf::count_at(**law, "dwells", law_path);
+  if (!dwells) return std::unexpected(dwells.error());
+  e.dwells = *dwells;
+  return std::optional<DeviceFigures>{std::move(out)};
+}
+
 }  // namespace
 
 std::string calibration_checksum(const json& j) {
@@ -127,6 +214,8 @@ Result<json> calibration_to_json(const Calibration& c) {
                            {"residual_rms_mm", figure(o.residual_rms_mm)}});
   }
   j["sensor_offsets"] = std::move(offsets);
+  j["devices"] = json{{"em", device_figures_json(c.em_figures)}, {"optical", device_figures_json(c.optical_figures)}};
+  j["tools"] = c.tools;
   j["volume_margin_mm"] = c.volume_margin_mm;
   j["out_of_volume"] = std::string(to_string(c.out_of_volume));
   if (c.model) {
@@ -160,11 +249,13 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
                                                format == j.end() ? "missing" : format->dump(), kCalibrationFormat));
   }
   const auto version = j.find("version");
-  if (version == j.end() || !version->is_number_integer() || version->get<int>() != kCalibrationFileVersion) {
-    return error(ErrorCode::Parse, fmt::format("version {} is not supported (this build reads version {})",
+  if (version == j.end() || !version->is_number_integer() ||
+      (version->get<int>() != 1 && version->get<int>() != kCalibrationFileVersion)) {
+    return error(ErrorCode::Parse, fmt::format("version {} is not supported (this build reads versions 1 and {})",
                                                version == j.end() ? "missing" : version->dump(),
                                                kCalibrationFileVersion));
   }
+  const int file_version = version->get<int>();
   const auto checksum = j.find("checksum");
   if (checksum == j.end() || !checksum->is_string()) return error(ErrorCode::Parse, "has no checksum");
   const std::string expected = calibration_checksum(j);
@@ -236,6 +327,25 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
     if (!rms) return wrap(rms.error());
     so.residual_rms_mm = *rms;
     c.sensor_offsets.push_back(std::move(so));
+  }
+
+  if (file_version >= 2) {
+    auto devices = jf::member(j, "devices", "");
+    if (!devices) return wrap(devices.error());
+    if (!(*devices)->is_object()) return error(ErrorCode::Parse, "devices: expected an object");
+    auto em = device_figures_from_json(**devices, "em");
+    if (!em) return wrap(em.error());
+    c.em_figures = std::move(*em);
+    auto optical = device_figures_from_json(**devices, "optical");
+    if (!optical) return wrap(optical.error());
+    c.optical_figures = std::move(*optical);
+    auto tools = jf::member(j, "tools", "");
+    if (!tools) return wrap(tools.error());
+    if (!(*tools)->is_array()) return error(ErrorCode::Parse, "tools: expected an array of tool names");
+    for (const json& t : **tools) {
+      if (!t.is_string()) return error(ErrorCode::Parse, "tools: expected an array of tool names");
+      c.tools.push_back(t.get<std::string>());
+    }
   }
 
   auto margin = jf::number_at(j, "volume_margin_mm", "");

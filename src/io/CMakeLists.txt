@@ -15,6 +15,7 @@ hybridtrack_module(io
     body_file.cpp
     run_config.cpp
     toml_text.cpp
+    tool_file.cpp
   DEPS
     hybridtrack::core
     nlohmann_json::nlohmann_json)

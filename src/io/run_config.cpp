@@ -16,173 +16,21 @@
 
 #include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/io/toml_text.hpp"
+#include "hybridtrack/io/toml_reader.hpp"
 
 namespace hybridtrack::io {
 namespace {
 
-/// Thrown inside this file only, caught in `parse_run_config`: a problem with its full message.
-struct RunConfigError {
-  Error error;
-};
+using detail::Domain;
 
-/// Domain of a number.
-enum class Domain { Any, Positive, NonNegative };
-
-/// Builds a `RunConfig` from a parsed document; every failure throws `RunConfigError`.
-class RunConfigReader {
+/// Builds a `RunConfig` from a parsed document; every failure throws `TomlReadError`.
+class RunConfigReader : public detail::TomlReader {
  public:
-  explicit RunConfigReader(std::string source) : source_(std::move(source)) {}
+  using TomlReader::TomlReader;
 
   RunConfig read(const toml::table& root) const;
 
  private:
-  // ---- errors --------------------------------------------------------------------------
-  [[noreturn]] void fail_at(ErrorCode code, std::uint32_t line, std::string_view path, std::string_view what) const {
-    std::string message = source_ + ": ";
-    if (line > 0) message += fmt::format("line {}: ", line);
-    if (!path.empty()) message += fmt::format("{}: ", path);
-    message += what;
-    throw RunConfigError{Error{code, std::move(message)}};
-  }
-
-  /// A value outside its domain: "path: must be <requirement>, got <value>".
-  [[noreturn]] void fail_value(const toml::node& node, std::string_view path, std::string_view requirement) const {
-    fail_at(ErrorCode::InvalidArgument, toml_line(node), path,
-            fmt::format("must be {}, got {}", requirement, toml_value_text(node)));
-  }
-
-  /// A value of the wrong kind: "path: expected <what>, got <type> <value>".
-  [[noreturn]] void fail_type(const toml::node& node, std::string_view path, std::string_view expected) const {
-    fail_at(ErrorCode::Parse, toml_line(node), path, fmt::format("expected {}, got {}", expected, toml_describe(node)));
-  }
-
-  // ---- tables and keys -----------------------------------------------------------------
-  /// The sub-table `key` of `table`, or nullopt when absent.
-  std::optional<TomlTable> optional_table(const TomlTable& table, std::string_view key) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return std::nullopt;
-    const std::string path = key_path_child(table.path, key);
-    const toml::table* sub = node->as_table();
-    if (sub == nullptr) fail_type(*node, path, "a table");
-    return TomlTable{sub, path, toml_line(*node)};
-  }
-
-  /// Fails on the first key of `table` not in `allowed`, naming it, its line and the allowed keys.
-  void check_keys(const TomlTable& table, std::initializer_list<std::string_view> allowed) const {
-    for (const auto& [key, value] : *table.table) {
-      bool known = false;
-      for (const std::string_view name : allowed) known = known || key.str() == name;
-      if (known) continue;
-      std::string list;
-      for (const std::string_view name : allowed) list += (list.empty() ? "" : ", ") + std::string(name);
-      std::uint32_t line = key.source().begin.line;
-      if (line == 0) line = toml_line(value);
-      fail_at(ErrorCode::Parse, line, key_path_child(table.path, key.str()),
-              fmt::format("unknown key (allowed here: {})", list));
-    }
-  }
-
-  static const toml::node* find(const TomlTable& table, std::string_view key) { return table.table->get(key); }
-
-  // ---- scalars -------------------------------------------------------------------------
-  double number(const toml::node& node, const std::string& path, Domain domain) const {
-    double value = 0.0;
-    if (const auto* i = node.as_integer()) {
-      value = static_cast<double>(i->get());
-    } else if (const auto* f = node.as_floating_point()) {
-      value = f->get();
-    } else {
-      fail_type(node, path, "a number");
-    }
-    if (!std::isfinite(value)) fail_value(node, path, "a finite number");
-    if (domain == Domain::Positive && !(value > 0.0)) fail_value(node, path, "> 0");
-    if (domain == Domain::NonNegative && !(value >= 0.0)) fail_value(node, path, ">= 0");
-    return value;
-  }
-
-  std::optional<double> optional_number(const TomlTable& table, std::string_view key, Domain domain) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return std::nullopt;
-    return number(*node, key_path_child(table.path, key), domain);
-  }
-
-  void read_number(const TomlTable& table, std::string_view key, Domain domain, double& out) const {
-    if (std::optional<double> value = optional_number(table, key, domain)) out = *value;
-  }
-
-  std::optional<std::uint64_t> optional_seed(const TomlTable& table, std::string_view key) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return std::nullopt;
-    const std::string path = key_path_child(table.path, key);
-    const auto* i = node->as_integer();
-    if (i == nullptr) fail_type(*node, path, "an integer");
-    if (i->get() < 0) fail_value(*node, path, ">= 0");
-    return static_cast<std::uint64_t>(i->get());
-  }
-
-  std::string string(const toml::node& node, const std::string& path) const {
-    const auto* s = node.as_string();
-    if (s == nullptr) fail_type(node, path, "a string");
-    return s->get();
-  }
-
-  std::string non_empty_string(const toml::node& node, const std::string& path) const {
-    std::string value = string(node, path);
-    if (value.empty()) fail_value(node, path, "a non-empty string");
-    return value;
-  }
-
-  /// Sets `out` to the string `key` when present; `non_empty` rejects "".
-  void read_string(const TomlTable& table, std::string_view key, bool non_empty, std::string& out) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return;
-    const std::string path = key_path_child(table.path, key);
-    out = non_empty ? non_empty_string(*node, path) : string(*node, path);
-  }
-
-  /// Sets `out` to the string `key` when present; it must be one of `choices`.
-  void read_choice(const TomlTable& table, std::string_view key, std::initializer_list<std::string_view> choices,
-                   std::string& out) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return;
-    const std::string path = key_path_child(table.path, key);
-    std::string value = string(*node, path);
-    for (const std::string_view choice : choices) {
-      if (value == choice) {
-        out = std::move(value);
-        return;
-      }
-    }
-    std::string list;
-    std::size_t index = 0;
-    for (const std::string_view choice : choices) {
-      if (index > 0) list += index + 1 == choices.size() ? (choices.size() == 2 ? " or " : ", or ") : ", ";
-      list += fmt::format("\"{}\"", choice);
-      ++index;
-    }
-    fail_value(*node, path, choices.size() == 2 ? list : fmt::format("one of {}", list));
-  }
-
-  /// The integer `key` when present; it must lie in [lo, hi].
-  std::optional<std::int64_t> optional_integer(const TomlTable& table, std::string_view key, std::int64_t lo,
-                                               std::int64_t hi) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return std::nullopt;
-    const std::string path = key_path_child(table.path, key);
-    const auto* i = node->as_integer();
-    if (i == nullptr) fail_type(*node, path, "an integer");
-    if (i->get() < lo || i->get() > hi) fail_value(*node, path, fmt::format("from {} to {}", lo, hi));
-    return i->get();
-  }
-
-  void read_bool(const TomlTable& table, std::string_view key, bool& out) const {
-    const toml::node* node = find(table, key);
-    if (node == nullptr) return;
-    const auto* b = node->as_boolean();
-    if (b == nullptr) fail_type(*node, key_path_child(table.path, key), "a boolean (true or false)");
-    out = b->get();
-  }
-
   // ---- sections ------------------------------------------------------------------------
   void read_run(const TomlTable& table, RunConfig& config) const;
   void read_simulation(const TomlTable& table, SimulationConfig& config) const;
@@ -193,8 +41,6 @@ class RunConfigReader {
   void read_tools(const TomlTable& table, ToolsConfig& config) const;
   void read_output(const TomlTable& table, OutputConfig& config) const;
   void read_server(const TomlTable& table, ServerConfig& config) const;
-
-  std::string source_;
 };
 
 void RunConfigReader::read_run(const TomlTable& table, RunConfig& config) const {
@@ -373,37 +219,12 @@ RunConfig RunConfigReader::read(const toml::table& root) const {
   return config;
 }
 
-/// "SOURCE: line N, column M: what" for a TOML syntax error.
-Error syntax_error(std::string_view source, const toml::parse_error& e) {
-  return Error{ErrorCode::Parse, fmt::format("{}: line {}, column {}: {}", source, e.source().begin.line,
-                                             e.source().begin.column, e.description())};
-}
-
 }  // namespace
 
 Result<RunConfig> parse_run_config(std::string_view text, std::string_view source) {
-  try {
-#if TOML_EXCEPTIONS
-    toml::table root;
-    try {
-      root = toml::parse(text, source);
-    } catch (const toml::parse_error& e) {
-      return std::unexpected(syntax_error(source, e));
-    }
-#else
-    toml::parse_result parsed = toml::parse(text, source);
-    if (!parsed) return std::unexpected(syntax_error(source, parsed.error()));
-    const toml::table root = std::move(parsed).table();
-#endif
-    const RunConfigReader reader{std::string(source)};
-    return reader.read(root);
-  } catch (const RunConfigError& e) {
-    return std::unexpected(e.error);
-  } catch (const std::exception& e) {
-    return fail(ErrorCode::Parse, fmt::format("{}: {}", source, e.what()));
-  } catch (...) {
-    return fail(ErrorCode::Parse, fmt::format("{}: unexpected failure while reading the configuration", source));
-  }
+  return detail::read_toml_document<RunConfig>(text, source, [&](const toml::table& root) {
+    return RunConfigReader{std::string(source)}.read(root);
+  });
 }
 
 Result<RunConfig> read_run_config(const std::filesystem::path& path) {

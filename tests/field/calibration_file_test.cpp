@@ -77,6 +77,22 @@ Calibration full_calibration() {
   c.optical_device = "polaris-vega-P9-01234";
   c.created_utc = "2026-12-13T23:50:00Z";
   c.source = "runs/lab/pairs.csv";
+  DeviceFigures em;
+  em.kind = "fob";
+  em.latency_s = DeviceFigure{0.0125, 0.0007, true, 4200};
+  em.jitter_mm = DeviceFigure{0.12, 0.01, true, 18};
+  em.em_jitter.sigma_ref_mm = 0.31;
+  em.em_jitter.exponent = 3.7;
+  em.em_jitter.measured = true;
+  em.em_jitter.dwells = 18;
+  c.em_figures = em;
+  DeviceFigures optical;
+  optical.kind = "ndi";
+  optical.serial = "P9-01234";
+  optical.latency_s.value = 0.0;
+  optical.jitter_mm = DeviceFigure{0.04, 0.004, true, 18};
+  c.optical_figures = optical;
+  c.tools = {"Stylus", "Reference"};
   c.T_opt_em = *Pose::from_rotation_vector(Eigen::Vector3d(0.31, -1.2, 0.47), Eigen::Vector3d(412.5, -133.0, -1187.25));
   c.registration.method = "svd-robust";
   c.registration.pairs = 125;
@@ -159,6 +175,24 @@ TEST(CalibrationFile, EveryFieldRoundTripsThroughAFile) {
 
   EXPECT_EQ(r->em_device, c.em_device);
   EXPECT_EQ(r->optical_device, c.optical_device);
+  ASSERT_TRUE(r->em_figures);
+  EXPECT_EQ(r->em_figures->kind, "fob");
+  EXPECT_EQ(r->em_figures->serial, "");
+  EXPECT_EQ(r->em_figures->latency_s.value, 0.0125);
+  EXPECT_EQ(r->em_figures->latency_s.sd, 0.0007);
+  EXPECT_TRUE(r->em_figures->latency_s.measured);
+  EXPECT_EQ(r->em_figures->latency_s.samples, 4200u);
+  EXPECT_EQ(r->em_figures->em_jitter.sigma_ref_mm, 0.31);
+  EXPECT_EQ(r->em_figures->em_jitter.exponent, 3.7);
+  EXPECT_TRUE(r->em_figures->em_jitter.measured);
+  EXPECT_EQ(r->em_figures->em_jitter.dwells, 18u);
+  ASSERT_TRUE(r->optical_figures);
+  EXPECT_EQ(r->optical_figures->kind, "ndi");
+  EXPECT_EQ(r->optical_figures->serial, "P9-01234");
+  EXPECT_FALSE(r->optical_figures->latency_s.measured);
+  EXPECT_TRUE(std::isnan(r->optical_figures->latency_s.sd));
+  EXPECT_EQ(r->optical_figures->jitter_mm.value, 0.04);
+  EXPECT_EQ(r->tools, c.tools);
   EXPECT_EQ(r->created_utc, c.created_utc);
   EXPECT_EQ(r->source, c.source);
   expect_pose_near(r->T_opt_em, c.T_opt_em, "T_opt_em");
@@ -212,7 +246,7 @@ TEST(CalibrationFile, NotComputedFiguresAreStoredAsNull) {
   EXPECT_TRUE((*j)["sensor_offsets"][1]["residual_rms_mm"].is_null());
   EXPECT_TRUE((*j)["fit"]["cv_rms_mm"].is_number());
   EXPECT_EQ((*j)["format"], "hybridtrack-calibration");
-  EXPECT_EQ((*j)["version"], 1);
+  EXPECT_EQ((*j)["version"], 2);
   EXPECT_EQ((*j)["method"], "poly");
   EXPECT_EQ((*j)["out_of_volume"], "drop");
   EXPECT_EQ((*j)["T_opt_em"].size(), 16u);
@@ -396,10 +430,32 @@ TEST_F(DamagedCalibrationFile, ChangedDigitFailsTheChecksum) {
   EXPECT_THAT(e, HasSubstr("does not match"));
 }
 
-TEST_F(DamagedCalibrationFile, VersionTwoIsRefused) {
-  const std::string e = error_of(edited([](json& j) { j["version"] = 2; }));
-  EXPECT_THAT(e, HasSubstr("version 2"));
+TEST_F(DamagedCalibrationFile, VersionThreeIsRefused) {
+  const std::string e = error_of(edited([](json& j) { j["version"] = 3; }));
+  EXPECT_THAT(e, HasSubstr("version 3"));
   EXPECT_THAT(e, HasSubstr("not supported"));
+}
+
+TEST_F(DamagedCalibrationFile, VersionOneLoadsWithoutDeviceFigures) {
+  write_all(path, edited([](json& j) {
+    j["version"] = 1;
+    j.erase("devices");
+    j.erase("tools");
+  }));
+  auto r = read_calibration_file(path);
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_FALSE(r->em_figures);
+  EXPECT_FALSE(r->optical_figures);
+  EXPECT_TRUE(r->tools.empty());
+}
+
+TEST_F(DamagedCalibrationFile, VersionTwoNeedsItsDevicesAndAValidJitterLaw) {
+  EXPECT_THAT(error_of(edited([](json& j) { j.erase("devices"); })), HasSubstr("devices"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["devices"]["em"]["em_jitter"]["range_ref_mm"] = 0; })),
+              HasSubstr("devices.em.em_jitter: the jitter law needs"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["devices"]["em"]["latency_s"].erase("measured"); })),
+              HasSubstr("devices.em.latency_s"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["tools"] = 3; })), HasSubstr("tools: expected an array"));
 }
 
 TEST_F(DamagedCalibrationFile, AnotherFormatIsRefused) {

@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -47,6 +48,43 @@ struct SensorOffset {
   double residual_rms_mm = std::numeric_limits<double>::quiet_NaN();  ///< of that calibration (mm)
 };
 
+/// One figure of a device that a calibration measured, or the documented default it assumed
+/// where the data could not give it.
+struct DeviceFigure {
+  double value = std::numeric_limits<double>::quiet_NaN();  ///< in the unit its name says
+  double sd = std::numeric_limits<double>::quiet_NaN();     ///< its standard uncertainty, same unit; NaN: unknown
+  bool measured = false;    ///< false: assumed (the run's start-up summary says so)
+  std::size_t samples = 0;  ///< how many measurements it comes from
+};
+
+/// The EM tracker's per-axis jitter against range: sigma(r) = max(floor, sigma_ref (r / r_ref)^k)
+/// (a DC dipole field falls as r^-3, so position noise grows about as r^4), fitted to the
+/// still periods of a calibration recording; orientation likewise with its own exponent.
+struct EmJitterLaw {
+  double sigma_ref_mm = 0.5 / 1.7320508075688772;  ///< per-axis sigma at range_ref_mm (mm)
+  double range_ref_mm = 305.0;                     ///< mm
+  double exponent = 4.0;
+  double floor_mm = 0.02;                          ///< quantisation floor (mm)
+  double orientation_sigma_ref_deg = 0.1;          ///< per-axis orientation sigma at range_ref_mm (deg)
+  double orientation_exponent = 3.0;
+  bool measured = false;   ///< false: the documented defaults above (assumed)
+  std::size_t dwells = 0;  ///< still periods the fit used
+};
+
+/// What a calibration knows about one of its devices.
+struct DeviceFigures {
+  /// The device kind the calibration was made with: "fob", "ndi" or "sim:<scenario>"; a run
+  /// refuses a calibration made with another kind.
+  std::string kind;
+  std::string serial;  ///< as the device reported it; empty when its protocol gives none
+  /// Host receive time minus measurement time (s). The EM latency is measured against the
+  /// optical one by temporal calibration; the optical latency itself cannot be (assumed).
+  DeviceFigure latency_s;
+  /// Per-axis position jitter of a still sensor or marker (mm); for EM at `em_jitter`'s range.
+  DeviceFigure jitter_mm;
+  EmJitterLaw em_jitter;  ///< EM only
+};
+
 /// Everything `hybridtrack calibrate` found, as stored in a calibration file.
 struct Calibration {
   std::string em_device = "unknown";       ///< which EM tracker this is for ("sim:paper-lab", a serial number)
@@ -60,6 +98,12 @@ struct Calibration {
   FitReport fit;                            ///< of the model; empty (method "") without a model
   double volume_margin_mm = 0.0;            ///< a reading within this of volume() counts as inside (mm), >= 0
   OutOfVolumePolicy out_of_volume = OutOfVolumePolicy::PassUncorrected;
+  /// The devices it was made with and what it measured about them; none in files of
+  /// version 1 and in calibrations of simulated scenes made before version 2.
+  std::optional<DeviceFigures> em_figures;
+  std::optional<DeviceFigures> optical_figures;
+  /// The tools (names) whose samples made it; empty: not recorded.
+  std::vector<std::string> tools;
 
   /// "nearest", "trilinear", "poly", "rbf", or "none" without a model.
   [[nodiscard]] std::string_view method() const { return model ? model->method() : std::string_view("none"); }

@@ -4,6 +4,7 @@
 ///    "em_device", "optical_device", "created_utc", "source", "method",
 ///    "T_opt_em" (16 numbers, row-major, mm), "registration", "sensor_offsets",
 ///    "volume", "volume_margin_mm", "out_of_volume", "fit", "model",
+///    "devices": {"em": {...}, "optical": {...}} (version 2; either may be null), "tools",
 ///    "checksum": "crc32:xxxxxxxx"}
 /// The checksum is the CRC-32 (zlib) of the compact serialisation (nlohmann::json::dump()
 /// with sorted keys) of the object without its "checksum" member, so re-indenting a file
@@ -27,8 +28,9 @@ namespace hybridtrack::field {
 
 /// The value of "format".
 inline constexpr std::string_view kCalibrationFormat = "hybridtrack-calibration";
-/// The version this build writes and the only one it reads.
-inline constexpr int kCalibrationFileVersion = 1;
+/// The version this build writes. It reads version 1 too (which has no "devices" and
+/// "tools" members: such a calibration has no device figures).
+inline constexpr int kCalibrationFileVersion = 2;
 
 /// What a loaded calibration must match; an empty string matches anything.
 struct CalibrationExpectation {
