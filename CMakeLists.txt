@@ -33,6 +33,7 @@ add_subdirectory(src/fusion)
 add_subdirectory(src/igtl)
 add_subdirectory(src/sim)
 add_subdirectory(src/experiments)
+add_subdirectory(src/session)
 add_subdirectory(apps/hybridtrack)
 
 if(HYBRIDTRACK_BUILD_TESTS)

@@ -36,7 +36,7 @@ hybridtrack_test(registration_test
 hybridtrack_test(field_test
   SOURCES field/grid_lut_test.cpp field/polynomial_model_test.cpp field/rbf_model_test.cpp
           field/cross_validation_test.cpp field/model_json_test.cpp field/calibration_file_test.cpp
-          field/em_corrector_test.cpp field/calibrate_test.cpp
+          field/em_corrector_test.cpp field/calibrate_test.cpp field/jitter_law_fit_test.cpp
   DEPS hybridtrack::field)
 
 hybridtrack_test(detection_test
@@ -46,6 +46,10 @@ hybridtrack_test(detection_test
           detection/temporal_detector_test.cpp detection/combined_detector_test.cpp
           detection/detector_set_test.cpp
   DEPS hybridtrack::detection hybridtrack::registration)
+
+hybridtrack_test(session_test
+  SOURCES session/collector_test.cpp
+  DEPS hybridtrack::session)
 
 hybridtrack_test(fusion_test
   SOURCES fusion/arbitration_test.cpp fusion/pose_filter_test.cpp fusion/em_bias_test.cpp

@@ -7,6 +7,7 @@ hybridtrack_module(field
     cross_validation.cpp
     em_corrector.cpp
     grid_lut.cpp
+    jitter_law_fit.cpp
     model_json.cpp
     polynomial_model.cpp
     rbf_model.cpp
