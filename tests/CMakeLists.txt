@@ -48,8 +48,9 @@ hybridtrack_test(detection_test
   DEPS hybridtrack::detection hybridtrack::registration)
 
 hybridtrack_test(session_test
-  SOURCES session/collector_test.cpp
+  SOURCES session/collector_test.cpp session/run_config_test.cpp
   DEPS hybridtrack::session)
+target_compile_definitions(session_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 hybridtrack_test(fusion_test
   SOURCES fusion/arbitration_test.cpp fusion/pose_filter_test.cpp fusion/em_bias_test.cpp
@@ -60,7 +61,7 @@ hybridtrack_test(fusion_test
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
           io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp
-          io/body_file_test.cpp io/run_config_test.cpp io/tool_file_test.cpp
+          io/body_file_test.cpp io/tool_file_test.cpp
           io/sequence_writer_test.cpp io/recording_test.cpp support/allocation_probe.cpp
   DEPS hybridtrack::io)
 target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

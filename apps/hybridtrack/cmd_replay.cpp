@@ -67,7 +67,7 @@ struct ReplayEngine {
 std::expected<ReplayEngine, int> engine_for_recording(const io::Recording& recording, const ReplayArgs& a) {
   auto loaded = load_run_config(a.config);
   if (!loaded) return std::unexpected(loaded.error());
-  io::RunConfig config = std::move(*loaded);
+  session::RunConfig config = std::move(*loaded);
   const io::RecordingInfo& info = recording.info;
   if (info.scenario.empty()) {
     fmt::print(stderr, "error: {}: the recording names no scenario to take the tools' layout from\n", a.file);
@@ -111,7 +111,7 @@ std::expected<ReplayEngine, int> engine_for_recording(const io::Recording& recor
 std::expected<ReplayEngine, int> engine_for_import(const io::Recording& recording, const ReplayArgs& a) {
   auto loaded = load_run_config(a.config);
   if (!loaded) return std::unexpected(loaded.error());
-  const io::RunConfig config = std::move(*loaded);
+  const session::RunConfig config = std::move(*loaded);
   ReplayEngine e;
   auto mode = fusion::parse_fusion_mode(a.mode ? *a.mode : config.fusion.mode);
   if (!mode) {
@@ -221,7 +221,7 @@ int run_replay(const ReplayArgs& a) {
                a.optical_rms_mm);
   }
 
-  io::ServerConfig server;
+  session::ServerConfig server;
   server.enabled = a.serve;
   if (a.igtl_port) server.port = *a.igtl_port;
   const double utc_start_s =

@@ -27,7 +27,7 @@
 #include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
-#include "hybridtrack/io/run_config.hpp"
+#include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "json_output.hpp"
 #include "process_memory.hpp"
@@ -91,7 +91,7 @@ int run_live(const RunArgs& a) {
   // 1. Configuration: the file (or the defaults), then the command line over it.
   auto loaded = load_run_config(a.config);
   if (!loaded) return loaded.error();
-  io::RunConfig config = std::move(*loaded);
+  session::RunConfig config = std::move(*loaded);
   if (a.duration_s) config.duration_s = *a.duration_s;
   if (a.speed) config.simulation.speed = *a.speed;
   if (a.mode) config.fusion.mode = *a.mode;

@@ -101,7 +101,7 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
   std::optional<io::Recording> recording;  // read once for both replayed devices
   std::string recording_path;
   for (const bool em : {false, true}) {
-    const io::DeviceConfig& c = em ? setup.config.em : setup.config.optical;
+    const session::DeviceConfig& c = em ? setup.config.em : setup.config.optical;
     const std::string role = em ? "em" : "optical";
     devices::TrackerOptions t;
     t.device_id = em ? setup.options.em_device : setup.options.optical_device;

@@ -6,7 +6,7 @@
 // Every tracker stamps its samples on one session clock (s from the run's start, times the
 // speed for simulated and replayed devices), so the fusion aligns them. A hardware device's
 // sensors, in the order it reports them, are the scenario's sensors of its kind in scenario
-// order (`io::DeviceConfig`); `RunDevice::engine_id` maps them.
+// order (`session::DeviceConfig`); `RunDevice::engine_id` maps them.
 #include <cstdint>
 #include <expected>
 #include <functional>

@@ -14,9 +14,9 @@ namespace hybridtrack::app {
 namespace {
 
 /// Applies the configuration's [fusion] and [devices] values over the defaults.
-Result<void> apply_config(const io::RunConfig& c, const std::vector<fusion::EngineTool>& tools,
+Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion::EngineTool>& tools,
                           fusion::EngineOptions& o) {
-  const io::FusionConfig& f = c.fusion;
+  const session::FusionConfig& f = c.fusion;
   if (f.error_limit_mm) o.fusion.limits.error_limit_mm = *f.error_limit_mm;
   if (f.max_optical_age_s) o.fusion.limits.max_optical_age_s = *f.max_optical_age_s;
   if (f.max_em_age_s) o.fusion.limits.max_em_age_s = *f.max_em_age_s;
@@ -53,9 +53,9 @@ Result<void> apply_config(const io::RunConfig& c, const std::vector<fusion::Engi
 
 }  // namespace
 
-std::expected<io::RunConfig, int> load_run_config(const std::string& config_path) {
-  if (config_path.empty()) return io::RunConfig{};
-  auto read = io::read_run_config(config_path);
+std::expected<session::RunConfig, int> load_run_config(const std::string& config_path) {
+  if (config_path.empty()) return session::RunConfig{};
+  auto read = session::read_run_config(config_path);
   if (!read) {
     fmt::print(stderr, "error: --config: {}\n", read.error().message);
     return std::unexpected(kExitInputError);
@@ -63,7 +63,7 @@ std::expected<io::RunConfig, int> load_run_config(const std::string& config_path
   return std::move(*read);
 }
 
-std::expected<RunSetup, int> prepare_run(io::RunConfig config, bool quiet) {
+std::expected<RunSetup, int> prepare_run(session::RunConfig config, bool quiet) {
   RunSetup s;
   auto mode = fusion::parse_fusion_mode(config.fusion.mode);
   if (!mode) {

@@ -13,14 +13,14 @@
 #include "hybridtrack/fusion/engine.hpp"
 #include "hybridtrack/fusion/tool_estimator.hpp"
 #include "hybridtrack/io/recording.hpp"
-#include "hybridtrack/io/run_config.hpp"
+#include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/world.hpp"
 #include "startup_calibration.hpp"
 
 namespace hybridtrack::app {
 
 struct RunSetup {
-  io::RunConfig config;
+  session::RunConfig config;
   fusion::FusionMode mode = fusion::FusionMode::Fused;
   sim::Scene scene;         ///< the scenario as loaded (its seed made the calibration)
   std::uint64_t seed = 0;   ///< noise seed of the run
@@ -34,11 +34,11 @@ struct RunSetup {
 };
 
 /// Reads `config_path` (empty: the defaults); the error is printed naming the file.
-[[nodiscard]] std::expected<io::RunConfig, int> load_run_config(const std::string& config_path);
+[[nodiscard]] std::expected<session::RunConfig, int> load_run_config(const std::string& config_path);
 
 /// Builds everything from `config`, printing what it does ("calibration: ...") to stdout and
 /// what fails to stderr. `quiet` leaves out the progress lines.
-[[nodiscard]] std::expected<RunSetup, int> prepare_run(io::RunConfig config, bool quiet = false);
+[[nodiscard]] std::expected<RunSetup, int> prepare_run(session::RunConfig config, bool quiet = false);
 
 /// The transform names `tools` are served under, relative to `reference_name` ("Tracker" or
 /// a tool): "<Tool>To<reference>" ("<Reference>ToTracker" for the reference tool itself,

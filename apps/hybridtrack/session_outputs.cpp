@@ -16,7 +16,7 @@ constexpr std::size_t kFlushEntries = 4096;
 }  // namespace
 
 std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
-    const io::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
+    const session::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
     const std::string& record_path, const io::RecordingInfo& info, bool lossless) {
   std::unique_ptr<SessionOutputs> out(new SessionOutputs());
   out->lossless_ = lossless;

@@ -25,7 +25,7 @@
 #include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/igtl/server.hpp"
 #include "hybridtrack/io/recording.hpp"
-#include "hybridtrack/io/run_config.hpp"
+#include "hybridtrack/session/run_config.hpp"
 
 namespace hybridtrack::app {
 
@@ -49,7 +49,7 @@ class SessionOutputs {
   /// recorder may slow the fusion thread down rather than drop. Errors are printed; the
   /// result is the exit code.
   [[nodiscard]] static std::expected<std::unique_ptr<SessionOutputs>, int> start(
-      const io::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
+      const session::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
       const std::string& record_path, const io::RecordingInfo& info, bool lossless);
   ~SessionOutputs();
 

@@ -13,7 +13,6 @@ hybridtrack_module(io
     pose_series.cpp
     sensor_recording_csv.cpp
     body_file.cpp
-    run_config.cpp
     toml_text.cpp
     tool_file.cpp
   DEPS

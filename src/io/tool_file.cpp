@@ -51,7 +51,7 @@ class ToolFileReader : public detail::TomlReader {
 
  private:
   std::uint32_t channel(const TomlTable& table) const {
-    const std::optional<std::int64_t> c = optional_integer(table, "channel", 1, 4096);
+    const std::optional<std::int64_t> c = optional_integer(table, "channel", 0, 4096);
     if (!c) need(table, "channel");
     return static_cast<std::uint32_t>(*c);
   }

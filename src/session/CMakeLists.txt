@@ -4,6 +4,8 @@ hybridtrack_module(session
   SOURCES
     collector.cpp
     dwell_detector.cpp
+    run_config.cpp
   DEPS
-    hybridtrack::core)
+    hybridtrack::core
+    hybridtrack::io)
 target_link_libraries(hybridtrack_session PRIVATE fmt::fmt)

@@ -127,8 +127,8 @@ channel = 4
 TEST(ToolFile, ErrorsNameTheLineAndTheKey) {
   EXPECT_THAT(tool_error_of(stylus_with("channel = 2", "chanel = 2")),
               HasSubstr("line 12: sensors[0].chanel: unknown key"));
-  EXPECT_THAT(tool_error_of(stylus_with("channel = 2", "channel = 0")),
-              HasSubstr("sensors[0].channel: must be from 1 to 4096, got 0"));
+  EXPECT_THAT(tool_error_of(stylus_with("channel = 2", "channel = -1")),
+              HasSubstr("sensors[0].channel: must be from 0 to 4096, got -1"));
   EXPECT_THAT(tool_error_of(stylus_with("channel = 3", "channel = 2")), HasSubstr("channel 2 is used by two sensors"));
   EXPECT_THAT(tool_error_of(stylus_with("name = \"shaft\"", "name = \"tip\"")),
               HasSubstr("sensor name \"tip\" is used twice"));

@@ -25,7 +25,7 @@ namespace hybridtrack {
 struct ToolOpticalPart {
   /// The sensor_id of the tool's poses in the optical device's samples. For a real device the
   /// tool's position in the device's report order, from 1 (NDI: the k-th tool definition
-  /// loaded); for a simulated device the simulator's handle.
+  /// loaded); for a simulated device (and its recordings) the simulator's handle, from 0.
   std::uint32_t channel = 1;
   std::string rom_file;                      ///< NDI tool definition (ROM) file; empty: none
   std::vector<Eigen::Vector3d> markers_mm;  ///< marker positions in the tool frame (mm); empty: not given
@@ -36,7 +36,8 @@ struct ToolSensor {
   std::string name;  ///< unique within the tool ("tip")
   /// The sensor_id of its readings in the EM device's samples: for a real device its position
   /// in the device's report order, from 1 (Flock of Birds: the FBB address; NDI Aurora: the
-  /// k-th port handle); for a simulated device the simulator's sensor index.
+  /// k-th port handle); for a simulated device (and its recordings) the simulator's sensor
+  /// index, from 0.
   std::uint32_t channel = 1;
   Pose T_tool_sensor;  ///< sensor frame into the tool frame (mm)
   /// T_tool_sensor was measured (`hybridtrack handeye`) or given by the simulator; false: a

@@ -1,4 +1,4 @@
-#include "hybridtrack/io/run_config.hpp"
+#include "hybridtrack/session/run_config.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
-#include "temp_dir.hpp"
+#include "io/temp_dir.hpp"
 
-namespace hybridtrack::io {
+namespace hybridtrack::session {
 namespace {
 
 using ::testing::HasSubstr;
@@ -323,7 +323,7 @@ TEST(RunConfigErrors, NegativeSpeed) {
 TEST(RunConfigErrors, DuplicateToolNames) {
   EXPECT_THAT(
       error_of("[tools]\ntrack = [\n  \"Stylus\",\n  \"Reference\",\n  \"Stylus\",\n]\n", ErrorCode::InvalidArgument),
-      HasSubstr("line 5: tools.track[2]: tool name \"Stylus\" is listed twice"));
+      HasSubstr("line 5: tools.track[2]: \"Stylus\" is listed twice"));
 }
 
 TEST(RunConfigErrors, MissingAfterShorterThanMaxEmAge) {
@@ -389,7 +389,7 @@ TEST(RunConfigErrors, RedefinedKeyIsASyntaxError) {
 // --- files --------------------------------------------------------------------------------
 
 TEST(RunConfigFile, MissingFileIsNotFound) {
-  const testing::TempDir dir;
+  const io::testing::TempDir dir;
   const std::filesystem::path path = dir / "absent.toml";
   const Result<RunConfig> config = read_run_config(path);
   ASSERT_FALSE(config);
@@ -398,14 +398,14 @@ TEST(RunConfigFile, MissingFileIsNotFound) {
 }
 
 TEST(RunConfigFile, DirectoryIsAnIoError) {
-  const testing::TempDir dir;
+  const io::testing::TempDir dir;
   const Result<RunConfig> config = read_run_config(dir.path());
   ASSERT_FALSE(config);
   EXPECT_EQ(config.error().code, ErrorCode::Io) << config.error().message;
 }
 
 TEST(RunConfigFile, ErrorsNameThePath) {
-  const testing::TempDir dir;
+  const io::testing::TempDir dir;
   const std::filesystem::path path = dir / "run.toml";
   {
     std::ofstream out(path);
@@ -418,7 +418,7 @@ TEST(RunConfigFile, ErrorsNameThePath) {
 }
 
 TEST(RunConfigFile, ReadsAFile) {
-  const testing::TempDir dir;
+  const io::testing::TempDir dir;
   const std::filesystem::path path = dir / "run.toml";
   {
     std::ofstream out(path);
@@ -437,9 +437,9 @@ TEST(RunConfigFile, ShippedExampleGivesTheDefaults) {
 }
 
 }  // namespace
-}  // namespace hybridtrack::io
+}  // namespace hybridtrack::session
 
-namespace hybridtrack::io {
+namespace hybridtrack::session {
 namespace {
 
 TEST(RunConfigDevices, ReadsHardwareDriversAndTheirSettings) {
@@ -505,4 +505,4 @@ TEST(RunConfigDevices, RefusesInconsistentDeviceSectionsNamingTheKey) {
 }
 
 }  // namespace
-}  // namespace hybridtrack::io
+}  // namespace hybridtrack::session

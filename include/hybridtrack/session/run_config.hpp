@@ -17,7 +17,7 @@
 
 #include "hybridtrack/core/error.hpp"
 
-namespace hybridtrack::io {
+namespace hybridtrack::session {
 
 /// [simulation]: the simulated devices (the drivers issue adds real ones).
 struct SimulationConfig {
@@ -86,7 +86,10 @@ struct FusionConfig {
 
 /// [tools]: which tools to track.
 struct ToolsConfig {
-  std::vector<std::string> track;  ///< tool names; empty: every tool of the scenario
+  std::vector<std::string> track;  ///< simulated devices: tool names; empty: every tool of the scenario
+  /// Tool files (`io/tool_file.hpp`), one per tool: what a run on real, emulated or replayed
+  /// devices tracks (required there; the simulated devices take their tools from the scene).
+  std::vector<std::string> files;
 };
 
 /// [output]: what the run shows and writes.
@@ -132,4 +135,4 @@ struct RunConfig {
 /// Reads and parses a configuration file (NotFound / Io when it cannot be read).
 [[nodiscard]] Result<RunConfig> read_run_config(const std::filesystem::path& path);
 
-}  // namespace hybridtrack::io
+}  // namespace hybridtrack::session

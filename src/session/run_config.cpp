@@ -1,4 +1,4 @@
-#include "hybridtrack/io/run_config.hpp"
+#include "hybridtrack/session/run_config.hpp"
 
 #include <fmt/format.h>
 #include <toml++/toml.h>
@@ -18,13 +18,19 @@
 #include "hybridtrack/io/toml_text.hpp"
 #include "hybridtrack/io/toml_reader.hpp"
 
-namespace hybridtrack::io {
+namespace hybridtrack::session {
 namespace {
 
-using detail::Domain;
+using io::TomlTable;
+using io::detail::Domain;
+using io::key_path_child;
+using io::key_path_element;
+using io::toml_line;
+using io::toml_value_text;
+using io::read_text_file;
 
 /// Builds a `RunConfig` from a parsed document; every failure throws `TomlReadError`.
-class RunConfigReader : public detail::TomlReader {
+class RunConfigReader : public io::detail::TomlReader {
  public:
   using TomlReader::TomlReader;
 
@@ -39,6 +45,8 @@ class RunConfigReader : public detail::TomlReader {
   void read_device(const TomlTable& table, DeviceConfig& config) const;
   void read_fusion(const TomlTable& table, FusionConfig& config) const;
   void read_tools(const TomlTable& table, ToolsConfig& config) const;
+  /// The array of non-empty, distinct strings `key` (empty when absent).
+  std::vector<std::string> unique_strings(const TomlTable& table, std::string_view key, std::string_view what) const;
   void read_output(const TomlTable& table, OutputConfig& config) const;
   void read_server(const TomlTable& table, ServerConfig& config) const;
 };
@@ -157,23 +165,30 @@ void RunConfigReader::read_fusion(const TomlTable& table, FusionConfig& config) 
 }
 
 void RunConfigReader::read_tools(const TomlTable& table, ToolsConfig& config) const {
-  check_keys(table, {"track"});
-  const toml::node* node = find(table, "track");
-  if (node == nullptr) return;
-  const std::string path = key_path_child(table.path, "track");
+  check_keys(table, {"track", "files"});
+  config.track = unique_strings(table, "track", "tool names");
+  config.files = unique_strings(table, "files", "tool file paths");
+}
+
+std::vector<std::string> RunConfigReader::unique_strings(const TomlTable& table, std::string_view key,
+                                                         std::string_view what) const {
+  const toml::node* node = find(table, key);
+  if (node == nullptr) return {};
+  const std::string path = key_path_child(table.path, key);
   const toml::array* array = node->as_array();
-  if (array == nullptr) fail_type(*node, path, "an array of tool names");
+  if (array == nullptr) fail_type(*node, path, fmt::format("an array of {}", what));
   std::set<std::string> seen;
-  config.track.clear();
+  std::vector<std::string> out;
   for (std::size_t i = 0; i < array->size(); ++i) {
     const toml::node& item = (*array)[i];
-    std::string name = non_empty_string(item, key_path_element(path, i));
-    if (!seen.insert(name).second) {
+    std::string value = non_empty_string(item, key_path_element(path, i));
+    if (!seen.insert(value).second) {
       fail_at(ErrorCode::InvalidArgument, toml_line(item), key_path_element(path, i),
-              fmt::format("tool name {} is listed twice", toml_value_text(item)));
+              fmt::format("{} is listed twice", toml_value_text(item)));
     }
-    config.track.push_back(std::move(name));
+    out.push_back(std::move(value));
   }
+  return out;
 }
 
 void RunConfigReader::read_output(const TomlTable& table, OutputConfig& config) const {
@@ -222,7 +237,7 @@ RunConfig RunConfigReader::read(const toml::table& root) const {
 }  // namespace
 
 Result<RunConfig> parse_run_config(std::string_view text, std::string_view source) {
-  return detail::read_toml_document<RunConfig>(text, source, [&](const toml::table& root) {
+  return io::detail::read_toml_document<RunConfig>(text, source, [&](const toml::table& root) {
     return RunConfigReader{std::string(source)}.read(root);
   });
 }
@@ -238,4 +253,4 @@ Result<RunConfig> read_run_config(const std::filesystem::path& path) {
   return parse_run_config(*text, path.string());
 }
 
-}  // namespace hybridtrack::io
+}  // namespace hybridtrack::session
