@@ -12,6 +12,7 @@ hybridtrack_module(io
     point_pairs_csv.cpp
     pose_series.cpp
     sensor_recording_csv.cpp
+    ndi_track_export.cpp
     body_file.cpp
     run_config.cpp
     toml_text.cpp
