@@ -13,6 +13,7 @@ hybridtrack_module(io
     pose_series.cpp
     sensor_recording_csv.cpp
     ndi_track_export.cpp
+    device_csv.cpp
     body_file.cpp
     run_config.cpp
     toml_text.cpp
