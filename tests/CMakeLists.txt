@@ -31,6 +31,7 @@ hybridtrack_test(registration_test
           registration/hand_eye_test.cpp
           registration/offset_search_test.cpp
           registration/temporal_calibration_test.cpp
+          registration/clock_alignment_test.cpp
   DEPS hybridtrack::registration)
 
 hybridtrack_test(field_test

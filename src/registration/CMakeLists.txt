@@ -7,5 +7,6 @@ hybridtrack_module(registration
     quaternion_fit.cpp
     robust_registration.cpp
     temporal_calibration.cpp
+    clock_alignment.cpp
   DEPS
     hybridtrack::core)
