@@ -12,6 +12,8 @@ hybridtrack_module(io
     point_pairs_csv.cpp
     pose_series.cpp
     sensor_recording_csv.cpp
+    ndi_track_export.cpp
+    device_csv.cpp
     body_file.cpp
     toml_text.cpp
     tool_file.cpp
