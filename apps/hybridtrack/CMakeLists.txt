@@ -1,6 +1,8 @@
 add_executable(hybridtrack
   cmd_bench.cpp
   cmd_calibrate.cpp
+  cmd_calibrate_session.cpp
+  cmd_collect.cpp
   cmd_correct.cpp
   cmd_decode.cpp
   cmd_detect.cpp
@@ -41,7 +43,9 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::fusion
   hybridtrack::igtl
   hybridtrack::devices
+  hybridtrack::session
   CLI11::CLI11
+  tomlplusplus::tomlplusplus
   nlohmann_json::nlohmann_json
   fmt::fmt
   spdlog::spdlog)

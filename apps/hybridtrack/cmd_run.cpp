@@ -12,6 +12,7 @@
 #include <fmt/core.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -110,9 +111,12 @@ int run_live(const RunArgs& a) {
   }
   if (auto mode = fusion::parse_fusion_mode(config.fusion.mode); mode) {
     const bool simulated = config.optical.driver == "sim" && config.em.driver == "sim";
-    fmt::print("hybridtrack run: {} ({}), {} fusion\n", config.simulation.scenario,
-               simulated ? "simulated" : fmt::format("optical {}, EM {}", config.optical.driver, config.em.driver),
-               fusion::to_string(*mode));
+    if (simulated) {
+      fmt::print("hybridtrack run: {} (simulated), {} fusion\n", config.simulation.scenario, fusion::to_string(*mode));
+    } else {
+      fmt::print("hybridtrack run: optical {}, EM {}, {} fusion\n", config.optical.driver, config.em.driver,
+                 fusion::to_string(*mode));
+    }
   }
 
   // 2. The world, its calibration and the engine.
@@ -150,8 +154,32 @@ int run_live(const RunArgs& a) {
     for (const RunDevice& d : run_devices.devices) fmt::print("device {}\n", d.description);
   }
   // Emulated hardware measures the scenario at scene time = UTC - epoch (`emulate --epoch`):
-  // with the same epoch the run knows the truth too.
-  const bool has_truth = one_stream || run_devices.all_simulated || a.scene_epoch_s.has_value();
+  // with the same epoch the run knows the truth too. The scene then only judges the poses;
+  // nothing of it reaches the estimator.
+  std::optional<sim::Scene> truth;
+  std::vector<std::size_t> truth_tool;
+  if (setup.simulated) {
+    truth = setup.world->scene();
+    truth_tool = setup.session.scene_tool;
+  } else if (a.scene_epoch_s) {
+    auto scene = sim::load_scenario(config.simulation.scenario);
+    if (!scene) {
+      fmt::print(stderr, "error: --scene-epoch: simulation.scenario: {}\n", scene.error().message);
+      return kExitInputError;
+    }
+    for (const fusion::EngineTool& tool : setup.session.tools) {
+      const auto it = std::find_if(scene->tools.begin(), scene->tools.end(),
+                                   [&](const sim::ToolSpec& t) { return t.name == tool.name; });
+      if (it == scene->tools.end()) {
+        fmt::print(stderr, "error: --scene-epoch: tool '{}' is not in scenario '{}' (its truth is unknown)\n",
+                   tool.name, scene->name);
+        return kExitInputError;
+      }
+      truth_tool.push_back(static_cast<std::size_t>(it - scene->tools.begin()));
+    }
+    truth = std::move(*scene);
+  }
+  const bool has_truth = truth.has_value() && (one_stream || run_devices.all_simulated || a.scene_epoch_s.has_value());
   const double truth_offset_s =
       a.scene_epoch_s ? std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() -
                             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() -
@@ -170,8 +198,7 @@ int run_live(const RunArgs& a) {
 
   // 3. Sinks: tallies with the truth (the scene's trajectories are pure functions of time, so
   //    a copy can be evaluated on the fusion thread), and the CSV writer.
-  const sim::Scene truth = setup.world->scene();
-  const Pose T_opt_world = truth.T_world_opt.inverse();
+  const Pose T_opt_world = truth ? truth->T_world_opt.inverse() : Pose::identity();
   const std::size_t tool_count = setup.session.tools.size();
   std::mutex tally_mutex;
   std::vector<ToolTally> tally(tool_count);
@@ -189,7 +216,7 @@ int run_live(const RunArgs& a) {
     const double t = poses[0].t_s;
     // The true pose of tool k at t (hardware or a recording without an epoch: none).
     const auto T_true_of = [&](std::size_t k) {
-      return T_opt_world * truth.tools[setup.session.scene_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
+      return T_opt_world * truth->tools[truth_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
     };
     Pose T_ref_opt;
     if (has_truth && options.reference_tool) T_ref_opt = T_true_of(*options.reference_tool).inverse();
@@ -384,7 +411,7 @@ int run_live(const RunArgs& a) {
   if (!has_truth) fmt::print("  (no ground truth for these devices: the error columns are empty)\n");
   const fusion::PipelineStats ps = pipeline.stats();
   nlohmann::json summary;
-  summary["scenario"] = setup.scene.name;
+  summary["scenario"] = setup.simulated ? setup.scene.name : "";
   summary["seed"] = setup.seed;
   summary["utc_start_s"] = utc_start_s;
   summary["mode"] = std::string(fusion::to_string(setup.mode));

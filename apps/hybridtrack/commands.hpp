@@ -21,6 +21,8 @@ CLI::Validator non_negative_number();
 void add_register_command(CLI::App& app, int& exit_code);
 void add_pivot_command(CLI::App& app, int& exit_code);
 void add_run_command(CLI::App& app, int& exit_code);
+void add_collect_command(CLI::App& app, int& exit_code);
+void add_calibrate_session_command(CLI::App& app, int& exit_code);
 void add_simulate_command(CLI::App& app, int& exit_code);
 void add_calibrate_command(CLI::App& app, int& exit_code);
 void add_correct_command(CLI::App& app, int& exit_code);

@@ -15,6 +15,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = hybridtrack::app::kExitOk;
   hybridtrack::app::add_run_command(app, exit_code);
+  hybridtrack::app::add_collect_command(app, exit_code);
+  hybridtrack::app::add_calibrate_session_command(app, exit_code);
   hybridtrack::app::add_register_command(app, exit_code);
   hybridtrack::app::add_pivot_command(app, exit_code);
   hybridtrack::app::add_simulate_command(app, exit_code);

@@ -13,6 +13,8 @@
 #include "hybridtrack/devices/ndi_tracker.hpp"
 #include "hybridtrack/devices/replay_tracker.hpp"
 #include "hybridtrack/devices/transport.hpp"
+#include "hybridtrack/io/device_csv.hpp"
+#include "hybridtrack/io/ndi_track_export.hpp"
 #include "hybridtrack/io/recording.hpp"
 
 namespace hybridtrack::app {
@@ -59,6 +61,29 @@ devices::FobHemisphere fob_hemisphere(const std::string& name) {
   return H::Forward;
 }
 
+/// Channels a hardware device may report (FBB addresses 1-14; NDI handles: at most a few dozen).
+constexpr std::size_t kMaxChannels = 64;
+
+/// The ROM files of the tools with one, in optical channel order. The NDI tracker numbers
+/// loaded tools in load order, so their channels must be 1, 2, ... in that order.
+std::expected<std::vector<std::string>, std::string> rom_files_of(const std::vector<ToolDefinition>& tools) {
+  std::vector<std::pair<std::uint32_t, std::string>> roms;
+  for (const ToolDefinition& t : tools) {
+    if (t.optical && !t.optical->rom_file.empty()) roms.emplace_back(t.optical->channel, t.optical->rom_file);
+  }
+  std::sort(roms.begin(), roms.end());
+  std::vector<std::string> out;
+  for (std::size_t k = 0; k < roms.size(); ++k) {
+    if (roms[k].first != k + 1) {
+      return std::unexpected(fmt::format("tool file rom {}: its optical channel is {}, but it is the {}th ROM "
+                                         "loaded (the tracker numbers loaded tools 1, 2, ...)",
+                                         roms[k].second, roms[k].first, k + 1));
+    }
+    out.push_back(std::move(roms[k].second));
+  }
+  return out;
+}
+
 int config_error(const std::string& role, const std::string& what) {
   fmt::print(stderr, "error: devices.{}: {}\n", role, what);
   return kExitInputError;
@@ -97,7 +122,6 @@ std::string RunDevice::counts_text() const {
 std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::function<double()>& clock, double speed,
                                                 double t_end_s) {
   RunDevices out;
-  const sim::SimulatedWorld& world = *setup.world;
   std::optional<io::Recording> recording;  // read once for both replayed devices
   std::string recording_path;
   for (const bool em : {false, true}) {
@@ -119,20 +143,40 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
       d.description = fmt::format("{}: simulated ({} scenario)", role, setup.scene.name);
     } else if (c.driver == "replay") {
       out.all_simulated = false;
-      if (!recording || recording_path != c.file) {
-        auto r = io::read_recording(c.file);
-        if (!r) return std::unexpected(config_error(role, "file: " + r.error().message));
-        recording = std::move(*r);
-        recording_path = c.file;
-      }
       std::vector<Sample> samples;
       double t0 = std::numeric_limits<double>::quiet_NaN();
-      for (const io::RecordedEvent& e : recording->events) {
-        for (const Sample& s : e.samples) {
-          if (std::isnan(t0)) t0 = s.time.host_s;
-          if (s.source == t.source) samples.push_back(s);
+      if (c.file_format == "device-csv") {
+        auto read = io::read_device_csv(c.file, {t.device_id, t.source});
+        if (!read) return std::unexpected(config_error(role, "file: " + read.error().message));
+        samples = std::move(*read);
+      } else if (c.file_format == "ndi-track") {
+        auto read = io::read_ndi_track_export(c.file, {*c.counter_rate_hz});
+        if (!read) return std::unexpected(config_error(role, "file: " + read.error().message));
+        samples = io::ndi_track_samples(*read, t.device_id, t.source);
+        for (Sample& s : samples) ++s.sensor_id;  // the k-th tool of the export is channel k + 1
+      } else {
+        if (!recording || recording_path != c.file) {
+          auto r = io::read_recording(c.file);
+          if (!r) return std::unexpected(config_error(role, "file: " + r.error().message));
+          recording = std::move(*r);
+          recording_path = c.file;
+        }
+        for (const io::RecordedEvent& e : recording->events) {
+          for (const Sample& s : e.samples) {
+            if (std::isnan(t0)) t0 = s.time.host_s;
+            if (s.source == t.source) samples.push_back(s);
+          }
         }
       }
+      if (c.time_offset_s != 0.0) {
+        for (Sample& s : samples) {
+          s.time.host_s += c.time_offset_s;
+          s.time.device_s += c.time_offset_s;
+        }
+      }
+      // A device file's times are the session's (file time + time_offset_s): the two
+      // devices' files stay on one clock.
+      if (std::isnan(t0)) t0 = 0.0;
       if (samples.empty()) {
         return std::unexpected(config_error(role, fmt::format("file: {} has no {} samples", c.file, role)));
       }
@@ -146,11 +190,9 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
     } else {
       out.all_simulated = false;
       out.hardware = true;
-      if (em) {
-        for (std::size_t k = 0; k < world.em_sensors().size(); ++k) d.engine_ids.push_back(static_cast<std::uint32_t>(k));
-      } else {
-        for (const std::size_t tool : world.optical_tools()) d.engine_ids.push_back(world.scene().tools[tool].optical->id());
-      }
+      // The device's k-th sensor (its report order) is channel k + 1 of the tool files.
+      d.engine_ids.resize(kMaxChannels);
+      for (std::size_t k = 0; k < kMaxChannels; ++k) d.engine_ids[k] = static_cast<std::uint32_t>(k + 1);
       if (c.driver == "fob") {
         t.name = fmt::format("{}: fob {}", role, c.port);
         devices::FobTrackerOptions f;
@@ -181,18 +223,27 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
         n.tracker = t;
         n.serial = !tcp;
         n.baud = c.baud.value_or(115200);
-        for (const std::string& path : c.tool_files) {
+        // The tool definition (ROM) files: as configured, else the tools' own in channel order.
+        std::vector<std::string> rom_files = c.tool_files;
+        if (rom_files.empty() && !em) {
+          auto roms = rom_files_of(setup.tool_definitions);
+          if (!roms) return std::unexpected(config_error(role, roms.error()));
+          rom_files = std::move(*roms);
+        }
+        for (const std::string& path : rom_files) {
           auto bytes = read_bytes(path);
           if (!bytes) return std::unexpected(config_error(role, "tool_files: " + bytes.error()));
           n.tool_definitions.push_back(std::move(*bytes));
         }
         n.binary = c.reply == "bx";
         n.error_mm = c.error_mm ? *c.error_mm : (em ? devices::kNdiAuroraRmsMm : devices::kNdiPolarisRmsMm);
+        // The calibration's measured optical jitter, when it says more than the stated figure.
+        if (!em && !c.error_mm && setup.optical_error_mm) n.error_mm = std::max(n.error_mm, *setup.optical_error_mm);
         auto tracker = devices::NdiTracker::create(std::move(n));
         if (!tracker) return std::unexpected(config_error(role, tracker.error().message));
         d.tracker = std::move(*tracker);
         d.description = fmt::format("{}: NDI {} on {} ({} tool files, {} replies)", role, em ? "Aurora" : "Polaris",
-                                    tcp ? c.tcp : c.port, c.tool_files.size(), c.reply);
+                                    tcp ? c.tcp : c.port, rom_files.size(), c.reply);
       }
     }
     out.devices.push_back(std::move(d));

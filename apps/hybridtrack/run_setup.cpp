@@ -4,37 +4,35 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <utility>
 
 #include "commands.hpp"
+#include "hybridtrack/fusion/engine_defaults.hpp"
 #include "hybridtrack/igtl/wire.hpp"
+#include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 
 namespace hybridtrack::app {
 namespace {
 
-/// Applies the configuration's [fusion] and [devices] values over the defaults.
-Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion::EngineTool>& tools,
-                          fusion::EngineOptions& o) {
-  const session::FusionConfig& f = c.fusion;
+/// Applies the configuration's [fusion] tunables over the defaults.
+Result<void> apply_fusion_config(const session::FusionConfig& f, fusion::EngineOptions& o) {
   if (f.error_limit_mm) o.fusion.limits.error_limit_mm = *f.error_limit_mm;
   if (f.max_optical_age_s) o.fusion.limits.max_optical_age_s = *f.max_optical_age_s;
   if (f.max_em_age_s) o.fusion.limits.max_em_age_s = *f.max_em_age_s;
   if (f.missing_after_s) o.fusion.limits.missing_after_s = *f.missing_after_s;
   if (f.handover_s) o.fusion.handover_s = *f.handover_s;
   if (f.bias_time_constant_s) o.fusion.bias.time_constant_s = *f.bias_time_constant_s;
-  // Hardware reports when it is read: its latency is what the configuration says, else 0
-  // (not the simulator's figure).
-  if (c.optical.latency_s) {
-    o.optical_latency_s = *c.optical.latency_s;
-  } else if (c.optical.hardware()) {
-    o.optical_latency_s = 0.0;
-  }
-  if (c.em.latency_s) {
-    o.em_latency_s = *c.em.latency_s;
-  } else if (c.em.hardware()) {
-    o.em_latency_s = 0.0;
-  }
+  return fusion::validate(o.fusion);
+}
+
+/// The simulated devices' latencies (the scene's unless configured) and the reference tool.
+Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion::EngineTool>& tools,
+                          fusion::EngineOptions& o) {
+  if (c.optical.latency_s) o.optical_latency_s = *c.optical.latency_s;
+  if (c.em.latency_s) o.em_latency_s = *c.em.latency_s;
+  const session::FusionConfig& f = c.fusion;
   if (f.reference != "optical") {
     std::size_t r = 0;
     while (r < tools.size() && tools[r].name != f.reference) ++r;
@@ -48,7 +46,42 @@ Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion:
     }
     o.reference_tool = r;
   }
-  return fusion::validate(o.fusion);
+  return apply_fusion_config(f, o);
+}
+
+/// A run on the user's devices: everything from the tool and calibration files.
+std::expected<RunSetup, int> prepare_device_run(session::RunConfig config, RunSetup s, bool quiet) {
+  if (config.optical.driver == "sim" || config.em.driver == "sim") {
+    fmt::print(stderr,
+               "error: devices.{}.driver \"sim\": a simulated device cannot be mixed with real or replayed ones "
+               "(emulate it instead: `hybridtrack emulate`)\n",
+               config.optical.driver == "sim" ? "optical" : "em");
+    return std::unexpected(kExitInputError);
+  }
+  auto ds = session::prepare_device_session(config, s.mode);
+  if (!ds) {
+    fmt::print(stderr, "error: {}\n", ds.error().message);
+    return std::unexpected(kExitInputError);
+  }
+  s.simulated = false;
+  s.tool_definitions = ds->tools;
+  for (const ToolDefinition& tool : ds->tools) s.session.tools.push_back(fusion::engine_tool_of(tool));
+  s.calibration.calibration = std::move(ds->calibration);
+  s.calibration.origin = fmt::format("file {}", config.calibration.file);
+  s.options = ds->options;
+  s.figures = std::move(ds->figures);
+  s.optical_error_mm = ds->optical_error_mm;
+  if (!quiet) {
+    for (const std::string& line : s.figures) fmt::print("device figures: {}\n", line);
+  }
+  if (auto v = apply_fusion_config(config.fusion, s.options); !v) {
+    fmt::print(stderr, "error: {}\n", v.error().message);
+    return std::unexpected(kExitInputError);
+  }
+  if (s.options.reference_tool) s.reference_name = s.session.tools[*s.options.reference_tool].name;
+  s.duration_s = config.duration_s ? *config.duration_s : std::numeric_limits<double>::infinity();
+  s.config = std::move(config);
+  return s;
 }
 
 }  // namespace
@@ -71,6 +104,7 @@ std::expected<RunSetup, int> prepare_run(session::RunConfig config, bool quiet) 
     return std::unexpected(kExitInputError);
   }
   s.mode = *mode;
+  if (config.optical.driver != "sim" || config.em.driver != "sim") return prepare_device_run(std::move(config), std::move(s), quiet);
   auto scene = sim::load_scenario(config.simulation.scenario);
   if (!scene) {
     fmt::print(stderr, "error: simulation.scenario: {}\n", scene.error().message);
@@ -158,7 +192,7 @@ std::vector<std::string> served_device_names(const std::vector<fusion::EngineToo
 
 io::RecordingInfo recording_info(const RunSetup& setup) {
   io::RecordingInfo info;
-  info.scenario = setup.config.simulation.scenario;
+  info.scenario = setup.simulated ? setup.config.simulation.scenario : "";
   info.seed = setup.seed;
   info.mode = std::string(fusion::to_string(setup.mode));
   info.calibration = setup.calibration.origin;

@@ -4,6 +4,7 @@ hybridtrack_module(fusion
   SOURCES
     arbitration.cpp
     engine.cpp
+    engine_defaults.cpp
     pipeline.cpp
     em_bias.cpp
     em_tool.cpp

@@ -138,8 +138,8 @@ Result<std::vector<Sample>> read_device_csv(const std::filesystem::path& path, c
   return device_csv_samples(*table, options);
 }
 
-std::string format_device_csv(std::span<const Sample> samples) {
-  std::string out = "t,sensor,status,x,y,z,qw,qx,qy,qz,quality\n";
+std::string format_device_csv(std::span<const Sample> samples, bool header) {
+  std::string out = header ? "t,sensor,status,x,y,z,qw,qx,qy,qz,quality\n" : "";
   for (const Sample& s : samples) {
     out += fmt::format("{:.9f},{},{}", s.time.device_s, s.sensor_id, to_string(s.status));
     if (s.status == TrackingStatus::Missing || s.status == TrackingStatus::Invalid) {

@@ -3,9 +3,13 @@
 hybridtrack_module(session
   SOURCES
     collector.cpp
+    device_session.cpp
     dwell_detector.cpp
+    dwell_records_csv.cpp
     run_config.cpp
   DEPS
     hybridtrack::core
-    hybridtrack::io)
+    hybridtrack::io
+    hybridtrack::field
+    hybridtrack::fusion)
 target_link_libraries(hybridtrack_session PRIVATE fmt::fmt)

@@ -18,7 +18,8 @@ std::optional<Dwell> DwellDetector::push(double t_s, const Pose& T_opt_tool, boo
   std::optional<Dwell> out;
   if (anchored_) {
     const bool gap = t_s - last_t_s_ > options_.max_gap_s;
-    const bool moved = translation_distance_mm(anchor_, T_opt_tool) > options_.max_translation_mm ||
+    const Eigen::Vector3d mean = sum_mm_ / count_;
+    const bool moved = (T_opt_tool.translation() - mean).norm() > options_.max_translation_mm ||
                        rotation_distance_deg(anchor_, T_opt_tool) > options_.max_rotation_deg;
     if (gap || moved) out = end_hold();
   }
@@ -26,7 +27,11 @@ std::optional<Dwell> DwellDetector::push(double t_s, const Pose& T_opt_tool, boo
     anchored_ = true;
     anchor_ = T_opt_tool;
     start_t_s_ = t_s;
+    sum_mm_.setZero();
+    count_ = 0.0;
   }
+  sum_mm_ += T_opt_tool.translation();
+  count_ += 1.0;
   last_t_s_ = t_s;
   return out;
 }

@@ -78,13 +78,17 @@ void RunConfigReader::read_devices(const TomlTable& table, RunConfig& config) co
 
 void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) const {
   check_keys(table, {"driver", "latency_s", "port", "tcp", "baud", "error_mm", "birds", "format", "scale_in",
-                     "hemisphere", "acquisition", "tool_files", "reply", "file"});
+                     "hemisphere", "acquisition", "tool_files", "reply", "file", "file_format", "counter_rate_hz",
+                     "time_offset_s"});
   read_choice(table, "driver", {"sim", "fob", "ndi", "replay"}, config.driver);
   config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
   config.error_mm = optional_number(table, "error_mm", Domain::Positive);
   read_string(table, "port", true, config.port);
   read_string(table, "tcp", true, config.tcp);
   read_string(table, "file", true, config.file);
+  read_choice(table, "file_format", {"recording", "device-csv", "ndi-track"}, config.file_format);
+  config.counter_rate_hz = optional_number(table, "counter_rate_hz", Domain::Positive);
+  read_number(table, "time_offset_s", Domain::Any, config.time_offset_s);
   if (const std::optional<std::int64_t> baud = optional_integer(table, "baud", 50, 4'000'000)) {
     config.baud = static_cast<int>(*baud);
   }
@@ -130,12 +134,18 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   only_for("tool_files", {"ndi"});
   only_for("reply", {"ndi"});
   only_for("file", {"replay"});
+  only_for("file_format", {"replay"});
+  only_for("counter_rate_hz", {"replay"});
+  only_for("time_offset_s", {"replay"});
   const auto missing = [&](std::string_view what) {
     fail_at(ErrorCode::InvalidArgument, table.line, table.path, fmt::format("driver \"{}\" needs {}", config.driver, what));
   };
   if (config.driver == "fob" && config.port.empty()) missing("port (the serial port)");
   if (config.driver == "ndi" && config.port.empty() == config.tcp.empty()) missing("either port (serial) or tcp (\"host:port\")");
   if (config.driver == "replay" && config.file.empty()) missing("file (a recording)");
+  if (config.driver == "replay" && config.file_format == "ndi-track" && !config.counter_rate_hz) {
+    missing("counter_rate_hz for an ndi-track file (the export has no clock: Polaris 60, Aurora 320)");
+  }
 }
 
 void RunConfigReader::read_fusion(const TomlTable& table, FusionConfig& config) const {
@@ -250,7 +260,21 @@ Result<RunConfig> read_run_config(const std::filesystem::path& path) {
   }
   Result<std::string> text = read_text_file(path);
   if (!text) return std::unexpected(text.error());
-  return parse_run_config(*text, path.string());
+  Result<RunConfig> config = parse_run_config(*text, path.string());
+  if (config) resolve_input_paths(*config, path.parent_path());
+  return config;
+}
+
+void resolve_input_paths(RunConfig& config, const std::filesystem::path& base) {
+  const auto resolve = [&base](std::string& p) {
+    if (!p.empty() && std::filesystem::path(p).is_relative()) p = (base / p).lexically_normal().string();
+  };
+  resolve(config.calibration.file);
+  for (std::string& f : config.tools.files) resolve(f);
+  for (DeviceConfig* d : {&config.optical, &config.em}) {
+    for (std::string& f : d->tool_files) resolve(f);
+    resolve(d->file);
+  }
 }
 
 }  // namespace hybridtrack::session

@@ -47,10 +47,10 @@ TEST(DwellDetector, ShortHoldsGapsAndLostSightAreNoDwells) {
   ASSERT_TRUE(dwell);
   EXPECT_NEAR(dwell->t_start_s, 2.5, 1e-9);
   EXPECT_NEAR(dwell->t_end_s, 3.6, 1e-9);
-  // A rotation beyond 0.5 deg ends a hold as a move does.
+  // A rotation beyond 2 deg ends a hold as a move does.
   DwellDetector r;
   for (int i = 0; i <= 60; ++i) (void)r.push(i / 40.0, still, true);
-  auto turned = r.push(1.6, pose_of(Eigen::Vector3d(0, 0, 0.02), Eigen::Vector3d::Zero()), true);
+  auto turned = r.push(1.6, pose_of(Eigen::Vector3d(0, 0, 0.04), Eigen::Vector3d::Zero()), true);
   ASSERT_TRUE(turned);
   EXPECT_NEAR(turned->t_end_s, 1.3, 1e-9);
 }

@@ -48,7 +48,8 @@ struct DeviceCsvOptions {
 /// Samples as device CSV text with the header `t,sensor,status,x,y,z,qw,qx,qy,qz,quality`
 /// (t to 1e-9 s, positions to 1e-6 mm, quaternions to 1e-9; pose cells empty for rows
 /// whose status is Missing or Invalid; quality empty when NaN). `read_device_csv` reads it
-/// back; device_id, source and error_mm are not written.
-[[nodiscard]] std::string format_device_csv(std::span<const Sample> samples);
+/// back; device_id, source and error_mm are not written. `header` false: the rows only (to
+/// append to a file being written).
+[[nodiscard]] std::string format_device_csv(std::span<const Sample> samples, bool header = true);
 
 }  // namespace hybridtrack::io

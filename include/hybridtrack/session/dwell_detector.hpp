@@ -4,9 +4,11 @@
 /// averaged EM and optical poses make one calibration pair (paper 2.1 used a grid of such
 /// poses; a hand-held marker gives scattered ones).
 ///
-/// A dwell is a stretch of at least `min_duration_s` over which every pose lies within
-/// `max_translation_mm` and `max_rotation_deg` of the stretch's first pose, with no gap in
-/// the stream longer than `max_gap_s`. It is reported when it ends (motion, a gap, or
+/// A dwell is a stretch of at least `min_duration_s` over which every pose's origin lies
+/// within `max_translation_mm` of the mean origin of the stretch so far and its rotation
+/// within `max_rotation_deg` of the stretch's first pose, with no gap in the stream longer
+/// than `max_gap_s`. (Against the mean, the device's jitter does not end a hold: a Polaris
+/// stylus origin scatters about 0.15 mm per axis.) It is reported when it ends (motion, a gap, or
 /// `flush`), trimmed by `trim_s` at both ends, so that neither device's latency nor the
 /// motion blur at the start and end of the hold enters the averages.
 
@@ -20,8 +22,8 @@ namespace hybridtrack::session {
 /// Settings of `DwellDetector` (mm, deg, s).
 struct DwellOptions {
   double min_duration_s = 1.0;     ///< a shorter hold is not a dwell, > 2 trim_s
-  double max_translation_mm = 0.6;  ///< marker origin within this of the hold's first pose
-  double max_rotation_deg = 0.5;    ///< and its rotation within this
+  double max_translation_mm = 1.5;  ///< marker origin within this of the hold's mean origin
+  double max_rotation_deg = 2.0;    ///< and its rotation within this of the hold's first pose
   double max_gap_s = 0.25;          ///< a longer gap between poses ends the hold
   double trim_s = 0.2;              ///< left out at both ends of a dwell, >= 0
 };
@@ -56,6 +58,8 @@ class DwellDetector {
   DwellOptions options_;
   bool anchored_ = false;
   Pose anchor_;
+  Eigen::Vector3d sum_mm_ = Eigen::Vector3d::Zero();  ///< of the hold's origins
+  double count_ = 0.0;
   double start_t_s_ = 0.0;
   double last_t_s_ = 0.0;
 };

@@ -63,7 +63,17 @@ struct DeviceConfig {
   std::vector<std::string> tool_files;  ///< tool definition (ROM) files loaded with PVWR (Polaris passive tools)
   std::string reply = "bx";             ///< tracking reply: "bx" (binary) or "tx" (text)
   // Replay
-  std::string file;  ///< replay: the recording (`hybridtrack run --record`)
+  std::string file;  ///< replay: the recording
+  /// replay: what `file` is: "recording" (`hybridtrack run --record`, or a PLUS file),
+  /// "device-csv" (one device's samples, `hybridtrack collect` or `decode` output) or
+  /// "ndi-track" (an NDI Track / ToolBox export: its k-th tool is channel k + 1).
+  std::string file_format = "recording";
+  /// replay, ndi-track: the device's frame-counter rate (Hz; Polaris 60, Aurora 320): the
+  /// export has no clock of its own.
+  std::optional<double> counter_rate_hz;
+  /// replay: added to the file's times (s), to put two devices' files on one clock (`hybridtrack
+  /// calibrate-session` measures it for files that share no clock).
+  double time_offset_s = 0.0;
 
   /// A real (or emulated) device: "fob" or "ndi", read in real time.
   [[nodiscard]] bool hardware() const { return driver == "fob" || driver == "ndi"; }
@@ -133,6 +143,11 @@ struct RunConfig {
 [[nodiscard]] Result<RunConfig> parse_run_config(std::string_view text, std::string_view source);
 
 /// Reads and parses a configuration file (NotFound / Io when it cannot be read).
+/// Input files named in a configuration file (calibration.file, tools.files, devices.*.tool_files,
+/// devices.*.file) are relative to the file's folder; outputs are relative to the working folder.
 [[nodiscard]] Result<RunConfig> read_run_config(const std::filesystem::path& path);
+
+/// Makes the relative input paths of `config` relative to `base` (see `read_run_config`).
+void resolve_input_paths(RunConfig& config, const std::filesystem::path& base);
 
 }  // namespace hybridtrack::session

@@ -1,0 +1,52 @@
+#include "hybridtrack/fusion/engine_defaults.hpp"
+
+#include <cmath>
+
+namespace hybridtrack::fusion {
+
+EngineOptions default_engine_options(FusionMode mode, const detection::NoiseModel& noise,
+                                     const field::Calibration& calibration) {
+  EngineOptions o;
+  o.optical_device = 0;
+  o.em_device = 1;
+  o.fusion.mode = mode;
+  o.detectors.noise = noise;
+  if (std::isfinite(calibration.fit.cv_p95_mm)) o.fusion.calibration_allowance_mm = calibration.fit.cv_p95_mm;
+  if (mode == FusionMode::Arbitration) {
+    o.detectors.detectors = 1u << detection::detector_index("pair-distance");
+    o.detectors.fixed_threshold_mm = 1.0;
+  } else {
+    o.detectors.detectors = (1u << detection::detector_index("pair-distance")) |
+                            (1u << detection::detector_index("shape")) | (1u << detection::detector_index("temporal"));
+    const double share = 0.01 / 3.0;
+    o.detectors.false_alarm_rate = {share, share, share, share, share};
+  }
+  return o;
+}
+
+detection::NoiseModel noise_model_of(const field::EmJitterLaw& law) {
+  detection::NoiseModel n;
+  n.sigma_ref_mm = law.sigma_ref_mm;
+  n.range_ref_mm = law.range_ref_mm;
+  n.exponent = law.exponent;
+  n.sigma_floor_mm = law.floor_mm;
+  n.orientation_sigma_ref_deg = law.orientation_sigma_ref_deg;
+  n.orientation_exponent = law.orientation_exponent;
+  return n;
+}
+
+EngineTool engine_tool_of(const ToolDefinition& tool) {
+  EngineTool e;
+  e.name = tool.name;
+  if (tool.optical) e.optical_id = tool.optical->channel;
+  e.body.name = tool.name;
+  for (const ToolSensor& s : tool.sensors) {
+    e.body.sensors.push_back(s.name);
+    e.body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
+    e.body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
+    e.em_ids.push_back(s.channel);
+  }
+  return e;
+}
+
+}  // namespace hybridtrack::fusion

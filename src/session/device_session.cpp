@@ -1,0 +1,175 @@
+#include "hybridtrack/session/device_session.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "hybridtrack/field/calibration_file.hpp"
+#include "hybridtrack/fusion/engine_defaults.hpp"
+#include "hybridtrack/io/tool_file.hpp"
+
+namespace hybridtrack::session {
+namespace {
+
+/// How the calibration of these devices is made, for the refusals.
+constexpr const char* kHowToCalibrate =
+    "make it with `hybridtrack collect --config FILE --out DIR` and `hybridtrack calibrate-session DIR --out "
+    "calibration.json` (README: real trackers)";
+
+std::string figure_text(const field::DeviceFigure& f, double scale, const char* unit, bool configured) {
+  if (configured) return "configured";
+  if (!f.measured) return "assumed";
+  std::string s = fmt::format("measured over {} samples", f.samples);
+  if (std::isfinite(f.sd)) s += fmt::format(", sd {:.2f} {}", f.sd * scale, unit);
+  return s;
+}
+
+/// The calibration's figures of one device, checked against its configuration.
+Result<const field::DeviceFigures*> figures_for(const field::Calibration& c, const DeviceConfig& device, bool em,
+                                                const std::string& file) {
+  const char* role = em ? "EM" : "optical";
+  const std::optional<field::DeviceFigures>& f = em ? c.em_figures : c.optical_figures;
+  const std::string named = em ? c.em_device : c.optical_device;
+  if (!f) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("calibration.file {}: made for {} device '{}' and holds no device figures (a simulated "
+                            "room's, or version 1): {}",
+                            file, role, named, kHowToCalibrate));
+  }
+  const std::string kind = device_kind(device);
+  if (f->kind.rfind("sim", 0) == 0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("calibration.file {}: made for the simulated {} device '{}', not for devices.{}.driver "
+                            "\"{}\": {}",
+                            file, role, f->kind, em ? "em" : "optical", device.driver, kHowToCalibrate));
+  }
+  // A replayed recording may be calibrated by a live session of the devices it recorded.
+  if (kind != "replay" && f->kind != kind) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("calibration.file {}: made with {} device kind '{}', but devices.{}.driver is \"{}\": {}",
+                            file, role, f->kind, em ? "em" : "optical", device.driver, kHowToCalibrate));
+  }
+  return &*f;
+}
+
+}  // namespace
+
+std::string device_kind(const DeviceConfig& device) { return device.driver; }
+
+Result<std::vector<ToolDefinition>> read_tool_files(const std::vector<std::string>& paths) {
+  std::vector<ToolDefinition> tools;
+  for (const std::string& path : paths) {
+    auto tool = io::read_tool_file(path);
+    if (!tool) return std::unexpected(tool.error().with_context("tools.files"));
+    tools.push_back(std::move(*tool));
+  }
+  if (auto v = validate_tool_set(tools); !v) return std::unexpected(v.error().with_context("tools.files"));
+  return tools;
+}
+
+Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::FusionMode mode) {
+  if (config.tools.files.empty()) {
+    return fail(ErrorCode::InvalidArgument,
+                "tools.files: a run on fob, ndi or replay devices needs a tool file per tool (its channels and "
+                "sensor offsets; docs/file-formats.md, configs/tools/): write them, then measure them with "
+                "`hybridtrack collect` and `hybridtrack calibrate-session`");
+  }
+  if (config.calibration.file.empty()) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("calibration.file: a run on fob, ndi or replay devices needs a calibration made with "
+                            "them, never one fitted to a simulated room: {}",
+                            kHowToCalibrate));
+  }
+  if (config.fusion.calibrate_latency) {
+    return fail(ErrorCode::InvalidArgument,
+                "fusion.calibrate_latency: only for simulated devices; with real devices the EM latency comes from "
+                "the calibration file (measured by `hybridtrack calibrate-session`) or devices.em.latency_s");
+  }
+  DeviceSession s;
+  auto tools = read_tool_files(config.tools.files);
+  if (!tools) return std::unexpected(tools.error());
+  s.tools = std::move(*tools);
+  auto calibration = field::read_calibration_file(config.calibration.file);
+  if (!calibration) return std::unexpected(calibration.error().with_context("calibration.file"));
+  s.calibration = std::move(*calibration);
+  const std::string& file = config.calibration.file;
+
+  auto em = figures_for(s.calibration, config.em, true, file);
+  if (!em) return std::unexpected(em.error());
+  auto optical = figures_for(s.calibration, config.optical, false, file);
+  if (!optical) return std::unexpected(optical.error());
+  for (std::size_t k = 0; k < s.tools.size(); ++k) {
+    const ToolDefinition& tool = s.tools[k];
+    if (!tool.has_em()) continue;
+    const auto& made_for = s.calibration.tools;
+    if (std::find(made_for.begin(), made_for.end(), tool.name) == made_for.end()) {
+      std::string names;
+      for (const std::string& n : made_for) names += (names.empty() ? "" : ", ") + n;
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("calibration.file {}: made for the tools {}, not for '{}' ({}): {}", file,
+                              names.empty() ? "(none recorded)" : names, tool.name, config.tools.files[k],
+                              kHowToCalibrate));
+    }
+    for (const ToolSensor& sensor : tool.sensors) {
+      if (!sensor.measured) {
+        return fail(ErrorCode::InvalidArgument,
+                    fmt::format("tools.files {}: sensor '{}' of '{}' has no measured T_tool_sensor: {}",
+                                config.tools.files[k], sensor.name, tool.name, kHowToCalibrate));
+      }
+    }
+  }
+
+  const field::EmJitterLaw& law = (*em)->em_jitter;
+  s.options = fusion::default_engine_options(mode, fusion::noise_model_of(law), s.calibration);
+  const field::DeviceFigure& em_latency = (*em)->latency_s;
+  const field::DeviceFigure& optical_latency = (*optical)->latency_s;
+  s.options.optical_latency_s = config.optical.latency_s
+                                    ? *config.optical.latency_s
+                                    : (std::isfinite(optical_latency.value) ? optical_latency.value : 0.0);
+  s.options.em_latency_s =
+      config.em.latency_s ? *config.em.latency_s : (std::isfinite(em_latency.value) ? em_latency.value : 0.0);
+
+  const field::Calibration& c = s.calibration;
+  s.figures.push_back(fmt::format("calibration {} ({} model, made {}): registration FRE {:.2f} mm, field CV RMS "
+                                  "{:.2f} mm, p95 {:.2f} mm (the allowance of EM without an online bias)",
+                                  file, c.method(), c.created_utc, c.registration.fre_rms_mm, c.fit.cv_rms_mm,
+                                  c.fit.cv_p95_mm));
+  s.figures.push_back(fmt::format("optical latency {:.1f} ms ({}{})", 1000.0 * s.options.optical_latency_s,
+                                  figure_text(optical_latency, 1000.0, "ms", config.optical.latency_s.has_value()),
+                                  optical_latency.measured || config.optical.latency_s
+                                      ? ""
+                                      : ": an optical tracker's own latency cannot be measured from its data; set "
+                                        "devices.optical.latency_s"));
+  s.figures.push_back(fmt::format("EM latency {:.1f} ms ({})", 1000.0 * s.options.em_latency_s,
+                                  figure_text(em_latency, 1000.0, "ms", config.em.latency_s.has_value())));
+  s.figures.push_back(fmt::format("EM jitter {:.3f} mm per axis at {:.0f} mm, growing as r^{:.1f} ({})",
+                                  law.sigma_ref_mm, law.range_ref_mm, law.exponent,
+                                  law.measured ? fmt::format("measured over {} dwells", law.dwells) : "assumed"));
+  const field::DeviceFigure& jitter = (*optical)->jitter_mm;
+  s.figures.push_back(fmt::format("optical jitter {} ({})",
+                                  std::isfinite(jitter.value) ? fmt::format("{:.3f} mm per axis", jitter.value) : "-",
+                                  figure_text(jitter, 1.0, "mm", false)));
+  if (!config.optical.error_mm && jitter.measured && std::isfinite(jitter.value)) {
+    s.optical_error_mm = std::sqrt(3.0) * jitter.value;  // per-axis sd -> 3-D RMS; the driver keeps its figure if larger
+  }
+
+  if (config.fusion.reference != "optical") {
+    std::size_t r = 0;
+    while (r < s.tools.size() && s.tools[r].name != config.fusion.reference) ++r;
+    if (r == s.tools.size()) {
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("fusion.reference: '{}' is not a tracked tool (use \"optical\" or a tool name)",
+                              config.fusion.reference));
+    }
+    if (!s.tools[r].has_optical()) {
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("fusion.reference: '{}' has no optical marker", config.fusion.reference));
+    }
+    s.options.reference_tool = r;
+  }
+  return s;
+}
+
+}  // namespace hybridtrack::session
