@@ -435,14 +435,16 @@ int run_live(const RunArgs& a) {
              "Ok > bound", "Ok > limit");
   for (std::size_t k = 0; k < tally.size(); ++k) {
     const ToolTally& s = tally[k];
-    const double mean = s.ok ? s.ok_error_sum / static_cast<double>(s.ok) : std::numeric_limits<double>::quiet_NaN();
+    const double mean =
+        has_truth && s.ok ? s.ok_error_sum / static_cast<double>(s.ok) : std::numeric_limits<double>::quiet_NaN();
+    const double max_error = has_truth ? s.ok_error_max : std::numeric_limits<double>::quiet_NaN();
     const double share = s.served ? static_cast<double>(s.ok) / static_cast<double>(s.served) : 0.0;
     fmt::print("  {:<10} {:>9} {:>7.1f}% {:>11.3f} mm {:>10.3f} mm {:>12} {:>12}\n", setup.session.tools[k].name, s.served,
-               100.0 * share, mean, s.ok_error_max, s.ok_above_bound, s.ok_above_limit);
+               100.0 * share, mean, max_error, s.ok_above_bound, s.ok_above_limit);
     summary["tools"][setup.session.tools[k].name] = {{"served", s.served},
                                                 {"ok_share", finite_or_null(share)},
                                                 {"ok_error_mean_mm", finite_or_null(mean)},
-                                                {"ok_error_max_mm", finite_or_null(s.ok_error_max)},
+                                                {"ok_error_max_mm", finite_or_null(max_error)},
                                                 {"ok_above_bound", s.ok_above_bound},
                                                 {"ok_above_limit", s.ok_above_limit}};
   }

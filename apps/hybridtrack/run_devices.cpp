@@ -168,11 +168,14 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
           }
         }
       }
-      if (c.time_offset_s != 0.0) {
-        for (Sample& s : samples) {
-          s.time.host_s += c.time_offset_s;
-          s.time.device_s += c.time_offset_s;
-        }
+      // Files made elsewhere state no error for their optical poses: the configured figure, else
+      // the calibration's measured jitter as a 3-D RMS, at least a Polaris' stated 0.25 mm.
+      const double stated_mm = c.error_mm ? *c.error_mm
+                                          : std::max(devices::kNdiPolarisRmsMm, setup.optical_error_mm.value_or(0.0));
+      for (Sample& s : samples) {
+        s.time.host_s += c.time_offset_s;
+        s.time.device_s += c.time_offset_s;
+        if (!em && !std::isfinite(s.error_mm)) s.error_mm = stated_mm;
       }
       // A device file's times are the session's (file time + time_offset_s): the two
       // devices' files stay on one clock.

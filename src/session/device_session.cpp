@@ -130,6 +130,17 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
                                     : (std::isfinite(optical_latency.value) ? optical_latency.value : 0.0);
   s.options.em_latency_s =
       config.em.latency_s ? *config.em.latency_s : (std::isfinite(em_latency.value) ? em_latency.value : 0.0);
+  // Temporal calibration measures the EM latency against the optical one; an EM tracker that
+  // is faster than the assumed optical latency shifts both (only their difference is known).
+  if (s.options.em_latency_s < 0.0 && !config.em.latency_s && !config.optical.latency_s) {
+    s.options.optical_latency_s -= s.options.em_latency_s;
+    s.options.em_latency_s = 0.0;
+  } else if (s.options.em_latency_s < 0.0) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("devices: the EM latency comes out {:.2f} ms (before the configured optical latency): set "
+                            "devices.em.latency_s",
+                            1000.0 * s.options.em_latency_s));
+  }
 
   const field::Calibration& c = s.calibration;
   s.figures.push_back(fmt::format("calibration {} ({} model, made {}): registration FRE {:.2f} mm, field CV RMS "

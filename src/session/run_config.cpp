@@ -128,7 +128,7 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   };
   only_for("port", {"fob", "ndi"});
   only_for("baud", {"fob", "ndi"});
-  only_for("error_mm", {"fob", "ndi"});
+  only_for("error_mm", {"fob", "ndi", "replay"});
   only_for("tcp", {"ndi"});
   for (const std::string_view key : {"birds", "format", "scale_in", "hemisphere", "acquisition"}) only_for(key, {"fob"});
   only_for("tool_files", {"ndi"});
