@@ -21,7 +21,7 @@ function(hybridtrack_test name)
 endfunction()
 
 hybridtrack_test(core_test
-  SOURCES core/pose_test.cpp core/tracking_status_test.cpp core/statistics_test.cpp
+  SOURCES core/pose_test.cpp core/tracking_status_test.cpp core/statistics_test.cpp core/bounded_queue_test.cpp
   DEPS hybridtrack::core)
 
 hybridtrack_test(registration_test
@@ -50,7 +50,7 @@ hybridtrack_test(detection_test
 hybridtrack_test(fusion_test
   SOURCES fusion/arbitration_test.cpp fusion/pose_filter_test.cpp fusion/em_bias_test.cpp
           fusion/em_tool_test.cpp fusion/tool_estimator_test.cpp fusion/engine_test.cpp
-          fusion/bounded_queue_test.cpp fusion/pipeline_test.cpp
+          fusion/pipeline_test.cpp
   DEPS hybridtrack::fusion hybridtrack::field hybridtrack::detection)
 
 hybridtrack_test(io_test

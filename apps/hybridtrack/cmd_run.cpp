@@ -22,10 +22,10 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/devices/tracker_runner.hpp"
 #include "hybridtrack/experiments/sim_session.hpp"
-#include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/io/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
@@ -175,7 +175,7 @@ int run_live(const RunArgs& a) {
   const std::size_t tool_count = setup.session.tools.size();
   std::mutex tally_mutex;
   std::vector<ToolTally> tally(tool_count);
-  fusion::BoundedQueue<Judged> csv_queue(1 << 16);
+  BoundedQueue<Judged> csv_queue(1 << 16);
   std::FILE* csv = nullptr;
   if (!config.output.poses_csv.empty()) {
     csv = std::fopen(config.output.poses_csv.c_str(), "w");

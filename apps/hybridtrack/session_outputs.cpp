@@ -28,7 +28,7 @@ std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
     }
     out->recorder_.emplace(std::move(*writer));
     out->record_path_ = record_path;
-    out->queue_ = std::make_unique<fusion::BoundedQueue<Entry>>(1 << 16);
+    out->queue_ = std::make_unique<BoundedQueue<Entry>>(1 << 16);
     out->writer_ = std::thread([p = out.get()] { p->write_loop(); });
   }
   if (server.enabled) {

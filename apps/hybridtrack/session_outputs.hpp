@@ -20,9 +20,9 @@
 #include <thread>
 #include <vector>
 
+#include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/sample.hpp"
 #include "hybridtrack/core/tool_pose.hpp"
-#include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/igtl/server.hpp"
 #include "hybridtrack/io/recording.hpp"
 #include "hybridtrack/io/run_config.hpp"
@@ -78,7 +78,7 @@ class SessionOutputs {
   std::optional<io::RecordingWriter> recorder_;
   std::string record_path_;
   bool lossless_ = false;
-  std::unique_ptr<fusion::BoundedQueue<Entry>> queue_;
+  std::unique_ptr<BoundedQueue<Entry>> queue_;
   std::thread writer_;
   std::atomic<std::size_t> recorded_frames_{0}, record_unwritten_{0};
   std::atomic<bool> write_failed_{false};

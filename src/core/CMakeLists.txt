@@ -1,3 +1,5 @@
+find_package(Threads REQUIRED)  # bounded_queue.hpp: std::mutex, std::condition_variable
+
 hybridtrack_module(core
   SOURCES
     error.cpp
@@ -7,4 +9,5 @@ hybridtrack_module(core
     tracking_status.cpp
   DEPS
     Eigen3::Eigen
-    fmt::fmt)
+    fmt::fmt
+    Threads::Threads)

@@ -20,7 +20,6 @@ hybridtrack_module(igtl
     wire.cpp
   DEPS
     hybridtrack::core
-    hybridtrack::fusion
     spdlog::spdlog
     Threads::Threads)
 target_include_directories(hybridtrack_igtl SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})

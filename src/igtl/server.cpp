@@ -26,8 +26,8 @@
 #include <utility>
 
 #include "client_connection.hpp"
+#include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/numbers.hpp"
-#include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/igtl/wire.hpp"
 #include "status_text.hpp"
 
@@ -224,7 +224,7 @@ struct Server::Impl {
   int wake_fd = -1;
   std::uint16_t bound_port = 0;
 
-  fusion::BoundedQueue<std::vector<ToolPose>> frames;
+  BoundedQueue<std::vector<ToolPose>> frames;
   std::mutex publish_mutex;
   std::vector<ToolPose> publish_copy;  ///< guarded by publish_mutex
   Counters counters;

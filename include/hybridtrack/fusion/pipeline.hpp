@@ -15,8 +15,8 @@
 #include <thread>
 #include <vector>
 
+#include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/sample.hpp"
-#include "hybridtrack/fusion/bounded_queue.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 
 namespace hybridtrack::fusion {

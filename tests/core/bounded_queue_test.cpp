@@ -1,4 +1,4 @@
-#include "hybridtrack/fusion/bounded_queue.hpp"
+#include "hybridtrack/core/bounded_queue.hpp"
 
 #include <gtest/gtest.h>
 
@@ -6,7 +6,7 @@
 #include <chrono>
 #include <thread>
 
-namespace hybridtrack::fusion {
+namespace hybridtrack {
 namespace {
 
 using std::chrono::milliseconds;
@@ -69,4 +69,4 @@ TEST(BoundedQueue, CloseReleasesAWaitingProducerAndRefusesPushes) {
 }
 
 }  // namespace
-}  // namespace hybridtrack::fusion
+}  // namespace hybridtrack

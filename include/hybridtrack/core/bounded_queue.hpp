@@ -11,7 +11,7 @@
 #include <mutex>
 #include <vector>
 
-namespace hybridtrack::fusion {
+namespace hybridtrack {
 
 template <typename T>
 class BoundedQueue {
@@ -99,4 +99,4 @@ class BoundedQueue {
   bool closed_ = false;
 };
 
-}  // namespace hybridtrack::fusion
+}  // namespace hybridtrack
