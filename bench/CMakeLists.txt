@@ -16,7 +16,7 @@ target_link_libraries(detection_bench PRIVATE hybridtrack::detection benchmark::
 hybridtrack_set_warnings(detection_bench)
 
 add_executable(fusion_bench fusion_bench.cpp)
-target_link_libraries(fusion_bench PRIVATE hybridtrack::fusion hybridtrack::experiments hybridtrack::sim
+target_link_libraries(fusion_bench PRIVATE hybridtrack::fusion hybridtrack::simdevices hybridtrack::sim
                                            hybridtrack::field benchmark::benchmark benchmark::benchmark_main)
 hybridtrack_set_warnings(fusion_bench)
 

@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "hybridtrack/devices/fob_record.hpp"
-#include "hybridtrack/devices/ndi_protocol.hpp"
+#include "hybridtrack/devices/protocol/fob_record.hpp"
+#include "hybridtrack/devices/protocol/ndi_protocol.hpp"
 
 namespace {
 

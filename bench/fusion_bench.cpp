@@ -41,7 +41,6 @@
 
 #include "hybridtrack/core/pose.hpp"
 #include "hybridtrack/core/sample.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/field/calibration.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/fusion/engine.hpp"
@@ -49,6 +48,7 @@
 #include "hybridtrack/fusion/tool_estimator.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "hybridtrack/sim/world.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 
 namespace {
 
@@ -150,7 +150,7 @@ BENCHMARK(BM_ToolEstimatorFusedEm);
 /// The or-case world, its engine tools and calibration, and 60 s of its samples (once).
 struct OrCase {
   std::optional<sim::SimulatedWorld> world;
-  experiments::SimSession session;
+  simdevices::SimSession session;
   field::Calibration calibration;
   std::vector<Sample> samples;
   std::string error;
@@ -170,7 +170,7 @@ const OrCase& or_case() {
       return c;
     }
     c.world.emplace(std::move(*world));
-    auto session = experiments::make_sim_session(*c.world);
+    auto session = simdevices::make_sim_session(*c.world);
     if (!session) {
       c.error = session.error().message;
       return c;
@@ -186,7 +186,7 @@ const OrCase& or_case() {
     } else {
       c.calibration.T_opt_em = c.world->T_opt_em(0.0);  // registration only
     }
-    experiments::SimulatedStream stream(*c.world, 60.0);
+    simdevices::SimulatedStream stream(*c.world, 60.0);
     Sample s;
     while (stream.next(s)) c.samples.push_back(s);
     return c;
@@ -200,7 +200,7 @@ void BM_EngineOrCase(benchmark::State& state, fusion::FusionMode mode) {
     state.SkipWithError(c.error.empty() ? "no samples" : c.error.c_str());
     return;
   }
-  const fusion::EngineOptions options = experiments::default_engine_options(*c.world, c.calibration, mode);
+  const fusion::EngineOptions options = simdevices::default_engine_options(*c.world, c.calibration, mode);
   const auto build = [&]() -> std::optional<fusion::FusionEngine> {
     auto engine = fusion::FusionEngine::create(c.session.tools, c.calibration, options);
     if (!engine) return std::nullopt;

@@ -19,4 +19,4 @@ hybridtrack_fuzz(scene_file_fuzz hybridtrack::sim)
 
 # The binary seeds of fuzz/corpus, from the project's encoders (scripts/fuzz --seed).
 add_executable(make_corpus make_corpus.cpp)
-target_link_libraries(make_corpus PRIVATE hybridtrack::devices hybridtrack::igtl)
+target_link_libraries(make_corpus PRIVATE hybridtrack::devices hybridtrack::igtl fmt::fmt)

@@ -3,7 +3,7 @@
 #include <cstdint>
 #include <string_view>
 
-#include "hybridtrack/devices/capture_log.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
 
 using namespace hybridtrack;
 

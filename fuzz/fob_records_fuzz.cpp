@@ -4,8 +4,8 @@
 #include <cstdint>
 #include <span>
 
-#include "hybridtrack/devices/fob_framer.hpp"
-#include "hybridtrack/devices/fob_record.hpp"
+#include "hybridtrack/devices/protocol/fob_framer.hpp"
+#include "hybridtrack/devices/protocol/fob_record.hpp"
 
 using namespace hybridtrack::devices;
 

@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
-#include "hybridtrack/devices/fob_record.hpp"
-#include "hybridtrack/devices/ndi_protocol.hpp"
+#include "hybridtrack/devices/protocol/fob_record.hpp"
+#include "hybridtrack/devices/protocol/ndi_protocol.hpp"
 #include "hybridtrack/igtl/wire.hpp"
 
 using namespace hybridtrack;

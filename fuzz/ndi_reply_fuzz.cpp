@@ -5,7 +5,7 @@
 #include <span>
 #include <string_view>
 
-#include "hybridtrack/devices/ndi_protocol.hpp"
+#include "hybridtrack/devices/protocol/ndi_protocol.hpp"
 
 using namespace hybridtrack::devices;
 

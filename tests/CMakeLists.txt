@@ -58,14 +58,14 @@ hybridtrack_test(io_test
           io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp
           io/body_file_test.cpp io/run_config_test.cpp
           io/sequence_writer_test.cpp io/recording_test.cpp support/allocation_probe.cpp
-  DEPS hybridtrack::io)
+  DEPS hybridtrack::io fmt::fmt)
 target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
           integration/run_cli_test.cpp integration/serve_cli_test.cpp integration/decode_cli_test.cpp
           integration/hardware_cli_test.cpp
-  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink nlohmann_json::nlohmann_json)
+  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>"
                                             HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test hybridtrack)
@@ -74,7 +74,7 @@ add_dependencies(cli_test hybridtrack)
 hybridtrack_test(sim_test
   SOURCES sim/em_field_test.cpp sim/em_solver_test.cpp sim/occluders_test.cpp sim/optical_tracker_test.cpp
           sim/scene_file_test.cpp sim/trajectory_test.cpp sim/world_test.cpp sim/temporal_offset_test.cpp
-  DEPS hybridtrack::sim)
+  DEPS hybridtrack::sim hybridtrack::registration fmt::fmt)
 target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # Whole-scenario runs: slower (about 10-20 s each in release), so a target of their own.
@@ -119,29 +119,35 @@ add_dependencies(experiment_test hybridtrack)
 
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
-          experiments/scenario_calibration_test.cpp experiments/guarantee_test.cpp
-          experiments/simulated_tracker_test.cpp experiments/safety_invariant_test.cpp
-  DEPS hybridtrack::experiments)
+          experiments/guarantee_test.cpp experiments/safety_invariant_test.cpp
+  DEPS hybridtrack::experiments hybridtrack::simdevices hybridtrack::sim)
+
+hybridtrack_test(simdevices_test
+  SOURCES simdevices/scenario_calibration_test.cpp simdevices/sim_session_test.cpp
+          simdevices/em_noise_model_test.cpp simdevices/simulated_tracker_test.cpp
+  DEPS hybridtrack::simdevices fmt::fmt)
 
 hybridtrack_test(igtl_test
   SOURCES igtl/wire_test.cpp igtl/server_test.cpp igtl/server_fault_test.cpp support/allocation_probe.cpp
-  DEPS hybridtrack::igtl hybridtrack::openigtlink)
+  DEPS hybridtrack::igtl hybridtrack::openigtlink spdlog::spdlog)
 
 hybridtrack_test(fob_driver_test
   SOURCES
-    devices/fob_emulator_test.cpp
+    emulators/fob_emulator_test.cpp
     devices/fob_tracker_test.cpp
     support/allocation_probe.cpp
   DEPS
-    hybridtrack::devices)
+    hybridtrack::devices
+    hybridtrack::emulators)
 
 hybridtrack_test(ndi_driver_test
   SOURCES
-    devices/ndi_emulator_test.cpp
+    emulators/ndi_emulator_test.cpp
     devices/ndi_tracker_test.cpp
     support/allocation_probe.cpp
   DEPS
-    hybridtrack::devices)
+    hybridtrack::devices
+    hybridtrack::emulators)
 
 hybridtrack_test(devices_test
   SOURCES
@@ -152,9 +158,11 @@ hybridtrack_test(devices_test
     devices/capture_decoder_test.cpp
     devices/transport_test.cpp
     devices/tracker_test.cpp
-    devices/emulator_test.cpp
+    emulators/emulator_test.cpp
     devices/tracker_runner_test.cpp
     devices/replay_tracker_test.cpp
     support/allocation_probe.cpp
   DEPS
-    hybridtrack::devices)
+    hybridtrack::devices
+    hybridtrack::emulators
+    fmt::fmt)

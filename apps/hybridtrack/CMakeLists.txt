@@ -41,6 +41,8 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::fusion
   hybridtrack::igtl
   hybridtrack::devices
+  hybridtrack::emulators
+  hybridtrack::simdevices
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   fmt::fmt

@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "hybridtrack/devices/capture_decoder.hpp"
-#include "hybridtrack/devices/capture_log.hpp"
+#include "hybridtrack/devices/protocol/capture_decoder.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
 
 namespace hybridtrack::app {
 namespace {

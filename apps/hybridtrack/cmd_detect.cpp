@@ -24,10 +24,12 @@
 #include "detect_report.hpp"
 #include "hybridtrack/detection/device_quality_detector.hpp"
 #include "hybridtrack/experiments/detection_experiment.hpp"
-#include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/io/csv_table.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/em_noise_model.hpp"
+#include "hybridtrack/simdevices/environment_change.hpp"
+#include "hybridtrack/simdevices/scenario_calibration.hpp"
 #include "json_output.hpp"
 
 namespace hybridtrack::app {
@@ -102,7 +104,7 @@ int run_detect_scenario(const DetectArgs& a) {
   const auto start = std::chrono::steady_clock::now();
 
   // 1. The environment the calibration sees: everything before the first change.
-  const double t_change = experiments::first_environment_change_s(*calibration_world);
+  const double t_change = simdevices::first_environment_change_s(*calibration_world);
   if (a.calibrate_until_s && *a.calibrate_until_s > t_change) {
     fmt::print(stderr,
                "warning: --calibrate-until {} s is after the environment first changes ({:.2f} s): the "
@@ -114,7 +116,7 @@ int run_detect_scenario(const DetectArgs& a) {
   options.detectors = a.detectors;
   options.fixed_threshold_mm = a.threshold_mm;
   options.false_alarm_rate = a.false_alarm_rate;
-  options.noise = experiments::noise_model_of(calibration_world->scene().em);
+  options.noise = simdevices::noise_model_of(calibration_world->scene().em);
   options.optical_sigma_mm = a.optical_sigma_mm;
   options.cross_check_smoothing = a.cross_check_smoothing;
   options.t_from_s = a.t_from_s;
@@ -135,11 +137,11 @@ int run_detect_scenario(const DetectArgs& a) {
     calibration = std::move(*cal);
     calibration_source = a.calibration_path;
   } else {
-    experiments::ScenarioCalibrationOptions co;
+    simdevices::ScenarioCalibrationOptions co;
     co.calibrate.method = a.method;
     co.calibrate_until_s = a.calibrate_until_s;
     co.run_dir = run_dir;
-    auto fitted = experiments::calibrate_scenario(*scene, co);
+    auto fitted = simdevices::calibrate_scenario(*scene, co);
     if (!fitted) {
       fmt::print(stderr, "error: {}\n", fitted.error().message);
       return fitted.error().code == ErrorCode::Degenerate ? kExitNotUsable : kExitInputError;

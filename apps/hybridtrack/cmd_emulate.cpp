@@ -21,12 +21,12 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "hybridtrack/devices/emulator.hpp"
-#include "hybridtrack/devices/fob_emulator.hpp"
-#include "hybridtrack/devices/ndi_emulator.hpp"
-#include "hybridtrack/devices/transport.hpp"
-#include "hybridtrack/experiments/emulator_source.hpp"
+#include "hybridtrack/devices/transport/transport.hpp"
+#include "hybridtrack/emulators/emulator.hpp"
+#include "hybridtrack/emulators/fob_emulator.hpp"
+#include "hybridtrack/emulators/ndi_emulator.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/emulator_source.hpp"
 #include "session_feed.hpp"
 
 namespace hybridtrack::app {
@@ -111,7 +111,7 @@ int emulate(const EmulateArgs& a) {
     fmt::print(stderr, "error: {}\n", world.error().message);
     return kExitInputError;
   }
-  auto source = experiments::SimEmulatorSource::create(std::make_unique<sim::SimulatedWorld>(std::move(*world)),
+  auto source = simdevices::SimEmulatorSource::create(std::make_unique<sim::SimulatedWorld>(std::move(*world)),
                                                        fob || aurora ? Source::Em : Source::Optical);
   if (!source) {
     fmt::print(stderr, "error: {}\n", source.error().message);

@@ -24,11 +24,11 @@
 #include "commands.hpp"
 #include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/statistics.hpp"
-#include "hybridtrack/devices/tracker_runner.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
+#include "hybridtrack/devices/drivers/tracker_runner.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/io/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 #include "json_output.hpp"
 #include "process_memory.hpp"
 #include "run_devices.hpp"
@@ -280,7 +280,7 @@ int run_live(const RunArgs& a) {
   std::thread devices([&] {
     if (one_stream) {
       PacedFeed feed(pipeline, 0.0, /*from_first=*/false);
-      experiments::SimulatedStream stream(*setup.world, duration);
+      simdevices::SimulatedStream stream(*setup.world, duration);
       Sample s;
       while (!stop_signal->requested() && stream.next(s)) {
         sim_time.store(stream.frame_true_s());

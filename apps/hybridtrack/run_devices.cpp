@@ -9,10 +9,10 @@
 #include <limits>
 
 #include "commands.hpp"
-#include "hybridtrack/devices/fob_tracker.hpp"
-#include "hybridtrack/devices/ndi_tracker.hpp"
-#include "hybridtrack/devices/replay_tracker.hpp"
-#include "hybridtrack/devices/transport.hpp"
+#include "hybridtrack/devices/drivers/fob_tracker.hpp"
+#include "hybridtrack/devices/drivers/ndi_tracker.hpp"
+#include "hybridtrack/devices/drivers/replay_tracker.hpp"
+#include "hybridtrack/devices/transport/transport.hpp"
 #include "hybridtrack/io/recording.hpp"
 
 namespace hybridtrack::app {
@@ -111,9 +111,9 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
     d.role = role;
     d.driver = c.driver;
     if (c.driver == "sim") {
-      if (!out.world) out.world = std::make_shared<experiments::SharedWorld>(*setup.world);
+      if (!out.world) out.world = std::make_shared<simdevices::SharedWorld>(*setup.world);
       t.name = fmt::format("{}: simulated", role);
-      auto tracker = experiments::SimulatedTracker::create(out.world, {t, t_end_s, speed});
+      auto tracker = simdevices::SimulatedTracker::create(out.world, {t, t_end_s, speed});
       if (!tracker) return std::unexpected(config_error(role, tracker.error().message));
       d.tracker = std::move(*tracker);
       d.description = fmt::format("{}: simulated ({} scenario)", role, setup.scene.name);

@@ -16,8 +16,8 @@
 #include <vector>
 
 #include "hybridtrack/core/sample.hpp"
-#include "hybridtrack/devices/tracker.hpp"
-#include "hybridtrack/experiments/simulated_tracker.hpp"
+#include "hybridtrack/devices/drivers/tracker.hpp"
+#include "hybridtrack/simdevices/simulated_tracker.hpp"
 #include "run_setup.hpp"
 
 namespace hybridtrack::app {
@@ -39,7 +39,7 @@ struct RunDevice {
 
 struct RunDevices {
   std::vector<RunDevice> devices;
-  std::shared_ptr<experiments::SharedWorld> world;  ///< set when a device is simulated
+  std::shared_ptr<simdevices::SharedWorld> world;  ///< set when a device is simulated
   bool all_simulated = true;                         ///< every device is "sim" (the truth is known)
   bool hardware = false;                             ///< a device is "fob" or "ndi"
   double replay_end_s = 0.0;                         ///< session time of the last replayed sample (0: none)

@@ -110,13 +110,13 @@ std::expected<RunSetup, int> prepare_run(io::RunConfig config, bool quiet) {
     return std::unexpected(kExitInputError);
   }
   s.world = std::make_unique<sim::SimulatedWorld>(std::move(*world));
-  auto session = experiments::make_sim_session(*s.world, config.tools.track);
+  auto session = simdevices::make_sim_session(*s.world, config.tools.track);
   if (!session) {
     fmt::print(stderr, "error: tools.track: {}\n", session.error().message);
     return std::unexpected(kExitInputError);
   }
   s.session = std::move(*session);
-  s.options = experiments::default_engine_options(*s.world, cal, s.mode);
+  s.options = simdevices::default_engine_options(*s.world, cal, s.mode);
   if (config.fusion.calibrate_latency && !config.em.latency_s) {
     auto latency_world = sim::SimulatedWorld::create(s.scene);
     if (!latency_world) {
@@ -125,7 +125,7 @@ std::expected<RunSetup, int> prepare_run(io::RunConfig config, bool quiet) {
     }
     const double optical_latency = config.optical.latency_s ? *config.optical.latency_s : s.options.optical_latency_s;
     // The first 60 s of the calibration world (or-case: its free-hand sweep).
-    auto latency = experiments::estimate_em_latency(*latency_world, optical_latency, 2.0, 62.0);
+    auto latency = simdevices::estimate_em_latency(*latency_world, optical_latency, 2.0, 62.0);
     if (!latency) {
       fmt::print(stderr, "error: fusion.calibrate_latency: {}\n", latency.error().message);
       return std::unexpected(kExitNotUsable);

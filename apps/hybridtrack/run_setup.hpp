@@ -9,12 +9,12 @@
 #include <string>
 #include <vector>
 
-#include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 #include "hybridtrack/fusion/tool_estimator.hpp"
 #include "hybridtrack/io/recording.hpp"
 #include "hybridtrack/io/run_config.hpp"
 #include "hybridtrack/sim/world.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 #include "startup_calibration.hpp"
 
 namespace hybridtrack::app {
@@ -27,7 +27,7 @@ struct RunSetup {
   double duration_s = 0.0;  ///< what the run streams (s)
   StartupCalibration calibration;
   std::unique_ptr<sim::SimulatedWorld> world;  ///< the run's world (the run seed)
-  experiments::SimSession session;
+  simdevices::SimSession session;
   fusion::EngineOptions options;
   /// The frame the poses are served in: "Tracker" (the optical tracker's) or the reference tool's name.
   std::string reference_name = "Tracker";

@@ -4,10 +4,10 @@
 
 #include <unistd.h>
 
-#include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/scenario_calibration.hpp"
 
 namespace hybridtrack::app {
 
@@ -20,7 +20,7 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
     out.origin = fmt::format("file {}", request.file);
     return out;
   }
-  experiments::ScenarioCalibrationOptions options;
+  simdevices::ScenarioCalibrationOptions options;
   options.calibrate.method = request.method;
   std::string scene_text(sim::builtin_scenario_text(request.scenario));
   if (scene_text.empty()) {
@@ -32,7 +32,7 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
   options.run_dir = std::filesystem::temp_directory_path() /
                     fmt::format("hybridtrack-calibration-run-{}", static_cast<long>(::getpid()));
   if (request.cache_dir == "none") {
-    auto fitted = experiments::calibrate_scenario(scene, options);
+    auto fitted = simdevices::calibrate_scenario(scene, options);
     std::error_code ec;
     std::filesystem::remove_all(options.run_dir, ec);
     if (!fitted) return std::unexpected(fitted.error());
@@ -41,8 +41,8 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
     return out;
   }
   const std::filesystem::path cache_dir =
-      request.cache_dir.empty() ? experiments::default_calibration_cache_dir() : std::filesystem::path(request.cache_dir);
-  auto cached = experiments::cached_calibrate_scenario(scene, scene_text, options, cache_dir);
+      request.cache_dir.empty() ? simdevices::default_calibration_cache_dir() : std::filesystem::path(request.cache_dir);
+  auto cached = simdevices::cached_calibrate_scenario(scene, scene_text, options, cache_dir);
   std::error_code ec;
   std::filesystem::remove_all(options.run_dir, ec);
   if (!cached) return std::unexpected(cached.error());

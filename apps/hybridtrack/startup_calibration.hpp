@@ -16,7 +16,7 @@ struct StartupCalibrationRequest {
   std::string scenario;  ///< name or path, as given (for the scene text of the cache key)
   std::string file;      ///< a calibration file; empty: the start-up calibration
   std::string method = "poly";
-  /// Cache folder; empty: the default (`experiments::default_calibration_cache_dir`);
+  /// Cache folder; empty: the default (`simdevices::default_calibration_cache_dir`);
   /// "none": no cache (the calibration run goes to a temporary folder).
   std::string cache_dir;
 };

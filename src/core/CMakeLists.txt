@@ -7,7 +7,8 @@ hybridtrack_module(core
     sample.cpp
     statistics.cpp
     tracking_status.cpp
-  DEPS
+  PUBLIC_DEPS
     Eigen3::Eigen
-    fmt::fmt
-    Threads::Threads)
+    Threads::Threads
+  PRIVATE_DEPS
+    fmt::fmt)

@@ -11,7 +11,9 @@ hybridtrack_module(detection
     pair_distance_detector.cpp
     shape_detector.cpp
     temporal_detector.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
+    Boost::headers
+  PRIVATE_DEPS
     hybridtrack::registration
-    Boost::headers)
+    fmt::fmt)

@@ -1,36 +1,41 @@
+# Three parts, each a folder here and under include/hybridtrack/devices/: protocol (the
+# capture-log reader and the Flock of Birds and NDI codecs and capture decoders), transport
+# (serial, pty, TCP links) and drivers (the Tracker state machine, its runner thread and the
+# device drivers). The emulators are a target of their own (src/emulators).
 hybridtrack_module(devices
   SOURCES
-    capture_log.cpp
-    fob_protocol.cpp
-    fob_command.cpp
-    fob_examine.cpp
-    fob_record.cpp
-    fob_framer.cpp
-    ndi_crc.cpp
-    ndi_command.cpp
-    ndi_replies.cpp
-    ndi_text_tracking.cpp
-    ndi_binary_tracking.cpp
-    ndi_sample.cpp
-    fob_capture_decoder.cpp
-    ndi_capture_decoder.cpp
-    fd_io.cpp
-    line_channel.cpp
-    transport.cpp
-    tracker.cpp
-    tracker_runner.cpp
-    replay_tracker.cpp
-    serial_transport.cpp
-    pty_pair.cpp
-    tcp_transport.cpp
-    tcp_listener.cpp
-    emulator.cpp
-    fob_tracker.cpp
-    fob_emulator.cpp
-    ndi_tracker.cpp
-    ndi_emulator.cpp
-  DEPS
+    protocol/capture_log.cpp
+    protocol/fob_protocol.cpp
+    protocol/fob_command.cpp
+    protocol/fob_examine.cpp
+    protocol/fob_record.cpp
+    protocol/fob_framer.cpp
+    protocol/ndi_crc.cpp
+    protocol/ndi_command.cpp
+    protocol/ndi_replies.cpp
+    protocol/ndi_text_tracking.cpp
+    protocol/ndi_binary_tracking.cpp
+    protocol/ndi_sample.cpp
+    protocol/fob_capture_decoder.cpp
+    protocol/ndi_capture_decoder.cpp
+    transport/fd_io.cpp
+    transport/line_channel.cpp
+    transport/transport.cpp
+    transport/serial_transport.cpp
+    transport/pty_pair.cpp
+    transport/tcp_transport.cpp
+    transport/tcp_listener.cpp
+    drivers/tracker.cpp
+    drivers/tracker_runner.cpp
+    drivers/replay_tracker.cpp
+    drivers/fob_tracker.cpp
+    drivers/ndi_tracker.cpp
+  PUBLIC_DEPS
     hybridtrack::core
+    fmt::fmt  # include/hybridtrack/devices/protocol/ndi_fields.hpp includes <fmt/format.h>
+  PRIVATE_DEPS
     hybridtrack::io
-    spdlog::spdlog)
-target_link_libraries(hybridtrack_devices PRIVATE util)
+    spdlog::spdlog
+    util)  # openpty
+# Private headers of one part used by another (drivers/ndi_tracker.cpp: protocol/ndi_framing.hpp).
+target_include_directories(hybridtrack_devices PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -14,46 +14,12 @@
 #include "hybridtrack/detection/shape_detector.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
 #include "hybridtrack/sim/em_solver.hpp"
+#include "hybridtrack/simdevices/environment_change.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
 
 constexpr std::size_t kPair = 0, kShape = 1, kCrossCheck = 2, kQuality = 3, kTemporal = 4;
-
-/// A placement counts as unchanged within these (mm, rad).
-constexpr double kSameTranslationMm = 0.01;
-constexpr double kSameRotationRad = 1e-5;
-
-bool same_pose(const Pose& a, const Pose& b) {
-  return translation_distance_mm(a, b) <= kSameTranslationMm && rotation_distance_rad(a, b) <= kSameRotationRad;
-}
-
-/// The room as the calibration saw it: the emitter in the world and every distorter
-/// relative to the emitter at the reference time.
-class CalibratedEnvironment {
- public:
-  CalibratedEnvironment(const sim::SimulatedWorld& world, double reference_time_s)
-      : world_(world), T_world_em_(world.T_world_em(reference_time_s)) {
-    for (std::size_t d = 0; d < world.scene().distorters.size(); ++d) {
-      T_em_distorter_.push_back(T_em_distorter(d, reference_time_s));
-    }
-  }
-  /// The emitter has left its reference pose by `t_s`.
-  [[nodiscard]] bool emitter_moved(double t_s) const { return !same_pose(world_.T_world_em(t_s), T_world_em_); }
-  /// Distorter `d` is not where it was relative to the emitter at the reference time.
-  [[nodiscard]] bool distorter_moved(std::size_t d, double t_s) const {
-    return !same_pose(T_em_distorter(d, t_s), T_em_distorter_[d]);
-  }
-  [[nodiscard]] std::size_t distorters() const { return T_em_distorter_.size(); }
-
- private:
-  [[nodiscard]] Pose T_em_distorter(std::size_t d, double t_s) const {
-    return world_.T_world_em(t_s).inverse() * world_.scene().distorters[d].T_world_distorter.pose_at(t_s);
-  }
-  const sim::SimulatedWorld& world_;
-  Pose T_world_em_;
-  std::vector<Pose> T_em_distorter_;
-};
 
 /// Distance from `p` to a rod's axis segment or a sphere's surface (mm, >= 0).
 double distance_to(const sim::InducedRod& rod, const Eigen::Vector3d& p) {
@@ -251,34 +217,6 @@ std::optional<Pose> optical_at(const OpticalTrack& track, double t_s, double max
 
 }  // namespace
 
-detection::NoiseModel noise_model_of(const sim::EmDeviceSpec& em) {
-  // The solved position's noise is almost all tangential (two axes of about RMS / sqrt(2)
-  // each, the radial one about 0.13 RMS): the isotropic model takes the larger per-axis
-  // sigma, so its chi-square tests are conservative.
-  detection::NoiseModel noise;
-  noise.sigma_ref_mm = std::max(em.position_noise_mm, 1e-6) / std::sqrt(2.0);
-  noise.range_ref_mm = em.noise_range_mm;
-  const double sigma_fu =
-      sim::field_noise_sigma(sim::kDefaultCoilMoment, std::max(em.position_noise_mm, 1e-6), em.noise_range_mm);
-  const sim::EmJitter jitter = sim::predicted_jitter(sim::kDefaultCoilMoment, sigma_fu, em.noise_range_mm);
-  noise.orientation_sigma_ref_deg = rad_to_deg(jitter.angle_rms_rad) / std::sqrt(2.0);
-  return noise;
-}
-
-double first_environment_change_s(const sim::SimulatedWorld& world, double reference_time_s) {
-  const CalibratedEnvironment reference(world, reference_time_s);
-  const double dt = world.em_period_s();
-  for (std::size_t k = 0;; ++k) {
-    const double t = static_cast<double>(k) * dt;
-    if (t >= world.scene().duration_s) break;
-    if (reference.emitter_moved(t)) return t;
-    for (std::size_t d = 0; d < reference.distorters(); ++d) {
-      if (reference.distorter_moved(d, t)) return t;
-    }
-  }
-  return std::numeric_limits<double>::infinity();
-}
-
 Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world, const field::Calibration& calibration,
                                                      const DetectionExperimentOptions& options) {
   if (auto v = check_options(options); !v) return std::unexpected(v.error());
@@ -302,7 +240,7 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
 
   // The reference environment and, per distorter, its slot in the EM environment (spheres
   // and rods are numbered apart).
-  const CalibratedEnvironment reference(world, options.reference_time_s);
+  const simdevices::CalibratedEnvironment reference(world, options.reference_time_s);
   std::vector<std::size_t> env_slot(scene.distorters.size());
   {
     std::size_t spheres = 0, rods = 0;

@@ -9,9 +9,9 @@
 
 #include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/core/statistics.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 #include "hybridtrack/sim/world.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
@@ -89,7 +89,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
     seeded.seed = seed;
     auto world = sim::SimulatedWorld::create(std::move(seeded));
     if (!world) return std::unexpected(world.error().with_context(fmt::format("seed {}", seed)));
-    auto session = make_sim_session(*world);
+    auto session = simdevices::make_sim_session(*world);
     if (!session) return std::unexpected(session.error());
     if (tool_names.empty()) {
       for (const fusion::EngineTool& t : session->tools) tool_names.push_back(t.name);
@@ -101,7 +101,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
     // The devices' output once; every mode sees the same samples.
     samples.clear();
     {
-      SimulatedStream stream(*world, report.duration_s);
+      simdevices::SimulatedStream stream(*world, report.duration_s);
       Sample s;
       while (stream.next(s)) samples.push_back(s);
     }
@@ -109,7 +109,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
 
     for (std::size_t m = 0; m < options.modes.size(); ++m) {
       const fusion::FusionMode mode = options.modes[m];
-      fusion::EngineOptions engine_options = default_engine_options(*world, calibration, mode);
+      fusion::EngineOptions engine_options = simdevices::default_engine_options(*world, calibration, mode);
       if (options.tweak) options.tweak(mode, engine_options);
       auto engine = fusion::FusionEngine::create(session->tools, calibration, engine_options);
       if (!engine) return std::unexpected(engine.error());

@@ -10,9 +10,11 @@ hybridtrack_module(field
     model_json.cpp
     polynomial_model.cpp
     rbf_model.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
-    hybridtrack::registration
     hybridtrack::io
-    nlohmann_json::nlohmann_json)
-target_link_libraries(hybridtrack_field PRIVATE ZLIB::ZLIB)
+    nlohmann_json::nlohmann_json
+  PRIVATE_DEPS
+    hybridtrack::registration
+    fmt::fmt
+    ZLIB::ZLIB)

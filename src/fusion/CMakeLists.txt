@@ -9,9 +9,11 @@ hybridtrack_module(fusion
     em_tool.cpp
     pose_filter.cpp
     tool_estimator.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
-    hybridtrack::registration
     hybridtrack::detection
     hybridtrack::field
-    Threads::Threads)
+    Threads::Threads
+  PRIVATE_DEPS
+    hybridtrack::registration
+    fmt::fmt)

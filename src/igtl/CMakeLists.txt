@@ -18,8 +18,10 @@ hybridtrack_module(igtl
     server_options.cpp
     status_text.cpp
     wire.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
+  PRIVATE_DEPS
+    fmt::fmt
     spdlog::spdlog
     Threads::Threads)
 target_include_directories(hybridtrack_igtl SYSTEM PRIVATE ${OpenIGTLink_INCLUDE_DIRS})

@@ -15,8 +15,9 @@ hybridtrack_module(io
     body_file.cpp
     run_config.cpp
     toml_text.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
+    tomlplusplus::tomlplusplus  # include/hybridtrack/io/toml_text.hpp includes <toml++/toml.h>
+  PRIVATE_DEPS
+    fmt::fmt
     nlohmann_json::nlohmann_json)
-# PUBLIC: include/hybridtrack/io/toml_text.hpp includes <toml++/toml.h>.
-target_link_libraries(hybridtrack_io PUBLIC tomlplusplus::tomlplusplus)

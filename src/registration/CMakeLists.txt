@@ -7,5 +7,7 @@ hybridtrack_module(registration
     quaternion_fit.cpp
     robust_registration.cpp
     temporal_calibration.cpp
-  DEPS
-    hybridtrack::core)
+  PUBLIC_DEPS
+    hybridtrack::core
+  PRIVATE_DEPS
+    fmt::fmt)

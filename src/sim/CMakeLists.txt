@@ -23,9 +23,11 @@ hybridtrack_module(sim
     trajectory.cpp
     world.cpp
     ${embedded_header}
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
+  PRIVATE_DEPS
     hybridtrack::registration
-    hybridtrack::io)
-target_link_libraries(hybridtrack_sim PRIVATE tomlplusplus::tomlplusplus)
+    hybridtrack::io
+    fmt::fmt
+    tomlplusplus::tomlplusplus)
 target_include_directories(hybridtrack_sim PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -1,6 +1,6 @@
 // Whole-capture decoding (capture_decoder.hpp): every real IGSTK capture with its known
 // counts, the golden vectors of ../shared/PROTOCOLS.md as raw byte captures, and garbage.
-#include "hybridtrack/devices/capture_decoder.hpp"
+#include "hybridtrack/devices/protocol/capture_decoder.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "hybridtrack/devices/capture_log.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
 #include "support/golden_frames.hpp"
 
 namespace hybridtrack::devices {

@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/capture_log.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

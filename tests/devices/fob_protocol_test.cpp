@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/fob_protocol.hpp"
+#include "hybridtrack/devices/protocol/fob_protocol.hpp"
 
 #include <fmt/format.h>
 #include <gmock/gmock.h>
@@ -21,12 +21,12 @@
 #include <string_view>
 #include <vector>
 
-#include "hybridtrack/devices/capture_decoder.hpp"
-#include "hybridtrack/devices/capture_log.hpp"
-#include "hybridtrack/devices/fob_command.hpp"
-#include "hybridtrack/devices/fob_examine.hpp"
-#include "hybridtrack/devices/fob_framer.hpp"
-#include "hybridtrack/devices/fob_record.hpp"
+#include "hybridtrack/devices/protocol/capture_decoder.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
+#include "hybridtrack/devices/protocol/fob_command.hpp"
+#include "hybridtrack/devices/protocol/fob_examine.hpp"
+#include "hybridtrack/devices/protocol/fob_framer.hpp"
+#include "hybridtrack/devices/protocol/fob_record.hpp"
 #include "support/allocation_probe.hpp"
 #include "support/golden_frames.hpp"
 

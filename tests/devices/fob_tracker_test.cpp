@@ -2,7 +2,7 @@
 // within the 14-bit quantisation (1 and 3 birds, three formats, two scales, STREAM and
 // POINT); frames built from crafted bytes (gaps, bad records, resynchronisation); faults
 // (lost bytes, stalls, an unplugged flock, a vanished device) and the reconnection after them.
-#include "hybridtrack/devices/fob_tracker.hpp"
+#include "hybridtrack/devices/drivers/fob_tracker.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -19,9 +19,9 @@
 #include <thread>
 #include <vector>
 
-#include "hybridtrack/devices/fob_emulator.hpp"
-#include "hybridtrack/devices/fob_record.hpp"
-#include "hybridtrack/devices/transport.hpp"
+#include "hybridtrack/devices/protocol/fob_record.hpp"
+#include "hybridtrack/devices/transport/transport.hpp"
+#include "hybridtrack/emulators/fob_emulator.hpp"
 #include "support/allocation_probe.hpp"
 #include "support/served_emulator.hpp"
 

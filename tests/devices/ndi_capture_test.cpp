@@ -16,9 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "hybridtrack/devices/capture_decoder.hpp"
-#include "hybridtrack/devices/capture_log.hpp"
-#include "hybridtrack/devices/ndi_protocol.hpp"
+#include "hybridtrack/devices/protocol/capture_decoder.hpp"
+#include "hybridtrack/devices/protocol/capture_log.hpp"
+#include "hybridtrack/devices/protocol/ndi_protocol.hpp"
 #include "support/golden_frames.hpp"
 
 namespace hybridtrack::devices {

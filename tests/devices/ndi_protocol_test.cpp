@@ -1,7 +1,7 @@
 // NDI Combined API codec: CRC known answers, command and reply framing, the golden BX frame of
 // PROTOCOLS.md byte for byte, TX / GX known text from the real captures, round trips over every
 // reply option, and malformed input (bad CRCs, truncation, garbage) that must never decode.
-#include "hybridtrack/devices/ndi_protocol.hpp"
+#include "hybridtrack/devices/protocol/ndi_protocol.hpp"
 
 #include <gtest/gtest.h>
 

@@ -4,7 +4,7 @@
 // frame number (its on_frame log), within the quantisation of the reply format. Faults: bad CRC,
 // ERRORxx replies, dropped bytes, a stall beyond the silent limit, an unplugged device; after
 // each the driver must never hand out a stale or made-up pose as Ok, and must recover.
-#include "hybridtrack/devices/ndi_tracker.hpp"
+#include "hybridtrack/devices/drivers/ndi_tracker.hpp"
 
 #include <gtest/gtest.h>
 
@@ -20,7 +20,7 @@
 #include <set>
 #include <thread>
 
-#include "hybridtrack/devices/ndi_emulator.hpp"
+#include "hybridtrack/emulators/ndi_emulator.hpp"
 #include "support/allocation_probe.hpp"
 
 namespace hybridtrack::devices {

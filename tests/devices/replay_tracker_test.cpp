@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/replay_tracker.hpp"
+#include "hybridtrack/devices/drivers/replay_tracker.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/tracker_runner.hpp"
+#include "hybridtrack/devices/drivers/tracker_runner.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/tracker.hpp"
+#include "hybridtrack/devices/drivers/tracker.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

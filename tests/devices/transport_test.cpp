@@ -1,4 +1,4 @@
-#include "hybridtrack/devices/transport.hpp"
+#include "hybridtrack/devices/transport/transport.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -19,6 +19,8 @@
 #include "hybridtrack/sim/em_field.hpp"
 #include "hybridtrack/sim/em_solver.hpp"
 #include "hybridtrack/sim/scene_file.hpp"
+#include "hybridtrack/simdevices/em_noise_model.hpp"
+#include "hybridtrack/simdevices/environment_change.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
@@ -146,7 +148,7 @@ field::Calibration true_registration(const sim::SimulatedWorld& world) {
 
 DetectionExperimentOptions options_for(const sim::SimulatedWorld& world) {
   DetectionExperimentOptions o;
-  o.noise = noise_model_of(world.scene().em);
+  o.noise = simdevices::noise_model_of(world.scene().em);
   return o;
 }
 
@@ -194,7 +196,7 @@ TEST_F(TinyRun, EveryReadingIsValidAndTheToolIsSeen) {
 }
 
 TEST_F(TinyRun, FirstEnvironmentChangeIsTheRodMoveStart) {
-  const double t = first_environment_change_s(*world_);
+  const double t = simdevices::first_environment_change_s(*world_);
   EXPECT_GE(t, kRodMoveStartS);
   EXPECT_LE(t, kRodMoveStartS + world_->em_period_s() + 1e-9);
 }
@@ -202,11 +204,11 @@ TEST_F(TinyRun, FirstEnvironmentChangeIsTheRodMoveStart) {
 TEST(FirstEnvironmentChange, InfiniteWhenNothingMoves) {
   // The same room without the rod.
   const sim::SimulatedWorld world = world_of(std::string(kSceneHead));
-  EXPECT_EQ(first_environment_change_s(world), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(simdevices::first_environment_change_s(world), std::numeric_limits<double>::infinity());
 }
 
 TEST_F(TinyRun, AsCalibratedUntilTheRodMoves) {
-  const double t_change = first_environment_change_s(*world_);
+  const double t_change = simdevices::first_environment_change_s(*world_);
   std::size_t before = 0, after = 0;
   for (const DetectionRecord& r : run_->records) {
     EXPECT_FALSE(r.emitter_moved);
@@ -504,34 +506,6 @@ TEST(RunDetectionExperiment, EvaluatesOnlyTheTimeWindow) {
     EXPECT_FALSE(r.outcome[kShape].evaluated);
     EXPECT_FALSE(r.outcome[kTemporal].evaluated);
   }
-}
-
-// ---------------------------------------------------------------------------------------
-// noise_model_of
-
-TEST(NoiseModelOf, PerAxisSigmaIsTheRmsOverRootTwoAtTheNoiseRange) {
-  sim::EmDeviceSpec em;
-  em.position_noise_mm = 1.2;
-  em.noise_range_mm = 400.0;
-  const detection::NoiseModel noise = noise_model_of(em);
-  EXPECT_DOUBLE_EQ(noise.sigma_ref_mm, 1.2 / std::sqrt(2.0));
-  EXPECT_DOUBLE_EQ(noise.range_ref_mm, 400.0);
-  EXPECT_NEAR(noise.sigma_mm(400.0), 1.2 / std::sqrt(2.0), 1e-12);
-  EXPECT_NEAR(noise.sigma_mm(800.0), 16.0 * 1.2 / std::sqrt(2.0), 1e-9);  // r^4
-  EXPECT_TRUE(validate(noise));
-}
-
-TEST(NoiseModelOf, OrientationSigmaFollowsTheDeviceJitter) {
-  sim::EmDeviceSpec em;  // 0.5 mm at 305 mm: the device's angle jitter is about 0.19 deg RMS
-  const detection::NoiseModel noise = noise_model_of(em);
-  const double sigma_fu = sim::field_noise_sigma(sim::kDefaultCoilMoment, 0.5, 305.0);
-  const double angle_rms_deg =
-      rad_to_deg(sim::predicted_jitter(sim::kDefaultCoilMoment, sigma_fu, 305.0).angle_rms_rad);
-  EXPECT_NEAR(noise.orientation_sigma_ref_deg, angle_rms_deg / std::sqrt(2.0), 1e-12);
-  EXPECT_NEAR(noise.orientation_sigma_ref_deg, 0.19 / std::sqrt(2.0), 0.02);
-  // Twice the position noise, twice the field noise, twice the angle jitter.
-  em.position_noise_mm = 1.0;
-  EXPECT_NEAR(noise_model_of(em).orientation_sigma_ref_deg, 2.0 * noise.orientation_sigma_ref_deg, 1e-9);
 }
 
 }  // namespace

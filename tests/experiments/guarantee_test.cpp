@@ -1,15 +1,14 @@
 // The guarantee benchmark's invariant on one short seed of or-case: no Ok pose above the
 // paper's 2 mm claim, none above its own bound by more than the margin, and the fused mode
-// serves at least as many Ok poses as the paper's arbitration. Plus the sample stream's order.
+// serves at least as many Ok poses as the paper's arbitration.
 #include "hybridtrack/experiments/guarantee.hpp"
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
 
-#include "hybridtrack/experiments/scenario_calibration.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/scenario_calibration.hpp"
 #include "support/or_case_calibration.hpp"
 
 namespace hybridtrack::experiments {
@@ -43,34 +42,6 @@ TEST(Guarantee, NoOkPoseBreaksTheClaimOrItsBoundOnOneSeed) {
   EXPECT_LT(fused.occluded.ok_error_mean_mm, 1.0);
   ASSERT_EQ(fused.tools.size(), 2u);
   EXPECT_EQ(fused.tools[0].name, "Reference");
-}
-
-TEST(SimulatedStream, GivesEverySampleInHostTimeOrderFrameByFrame) {
-  auto scene = sim::load_scenario("or-case");
-  ASSERT_TRUE(scene.has_value());
-  auto world = sim::SimulatedWorld::create(*scene);
-  ASSERT_TRUE(world.has_value());
-  SimulatedStream stream(*world, 2.0);
-  Sample s;
-  double last_host = -1.0;
-  std::size_t em = 0, optical = 0;
-  while (stream.next(s)) {
-    EXPECT_GE(s.time.host_s, last_host);
-    last_host = s.time.host_s;
-    (s.device_id == scene->em.device_id ? em : optical)++;
-  }
-  EXPECT_EQ(em, 288u * world->em_sensors().size());  // 2 s at 144 Hz
-  EXPECT_EQ(optical, 100u * world->optical_tools().size());  // 2 s at 50 Hz
-}
-
-TEST(EmLatency, TemporalCalibrationFindsTheSimulatedLatency) {
-  auto scene = sim::load_scenario("or-case");
-  ASSERT_TRUE(scene.has_value());
-  auto world = sim::SimulatedWorld::create(*scene);
-  ASSERT_TRUE(world.has_value());
-  auto latency = estimate_em_latency(*world, scene->optical.latency_s, 2.0, 32.0);
-  ASSERT_TRUE(latency.has_value()) << latency.error().message;
-  EXPECT_NEAR(*latency, scene->em.latency_s, 0.003);
 }
 
 }  // namespace

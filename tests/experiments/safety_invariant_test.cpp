@@ -14,8 +14,8 @@
 #include <vector>
 
 #include "hybridtrack/experiments/guarantee.hpp"
-#include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/scenario_calibration.hpp"
 #include "support/or_case_calibration.hpp"
 
 namespace hybridtrack::experiments {

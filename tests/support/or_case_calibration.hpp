@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <string>
 
-#include "hybridtrack/experiments/scenario_calibration.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/scenario_calibration.hpp"
 
 namespace hybridtrack::testing {
 
@@ -24,10 +24,10 @@ inline const field::Calibration& or_case_calibration() {
       ADD_FAILURE() << "or-case: " << scene.error().message;
       std::abort();
     }
-    experiments::ScenarioCalibrationOptions o;
+    simdevices::ScenarioCalibrationOptions o;
     o.run_dir = std::filesystem::temp_directory_path() /
                 ("hybridtrack-or-case-calibration-run-" + std::to_string(static_cast<long>(::getpid())));
-    auto c = experiments::calibrate_scenario(*scene, o);
+    auto c = simdevices::calibrate_scenario(*scene, o);
     std::filesystem::remove_all(o.run_dir);
     if (!c) {
       ADD_FAILURE() << c.error().message;

@@ -5,7 +5,7 @@
 #include <thread>
 
 #include "hybridtrack/core/error.hpp"
-#include "hybridtrack/devices/transport.hpp"
+#include "hybridtrack/devices/transport/transport.hpp"
 
 namespace hybridtrack::testing {
 

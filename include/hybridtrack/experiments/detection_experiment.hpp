@@ -143,15 +143,4 @@ struct DetectionExperiment {
                                                                    const field::Calibration& calibration,
                                                                    const DetectionExperimentOptions& options);
 
-/// The noise model of a simulated EM device (the simulator's r^4 and r^3 laws): per-axis
-/// sigma RMS / sqrt(2) from its RMS 3-D jitter at its reference range, because the solved
-/// position's noise lies almost all in the two tangential axes (measured: 1.65 mm
-/// tangential, 0.31 mm radial per axis at 458 mm for 2.4 mm RMS); orientation likewise.
-[[nodiscard]] detection::NoiseModel noise_model_of(const sim::EmDeviceSpec& em);
-
-/// The first time (s) the environment differs from the one at `reference_time_s`: a
-/// distorter moved relative to the emitter, or the emitter moved; scanned at the EM period.
-/// +inf when it never does.
-[[nodiscard]] double first_environment_change_s(const sim::SimulatedWorld& world, double reference_time_s = 0.0);
-
 }  // namespace hybridtrack::experiments
