@@ -112,7 +112,7 @@ int emulate(const EmulateArgs& a) {
     return kExitInputError;
   }
   auto source = simdevices::SimEmulatorSource::create(std::make_unique<sim::SimulatedWorld>(std::move(*world)),
-                                                       fob || aurora ? Source::Em : Source::Optical);
+                                                      fob || aurora ? Source::Em : Source::Optical);
   if (!source) {
     fmt::print(stderr, "error: {}\n", source.error().message);
     return kExitInputError;
