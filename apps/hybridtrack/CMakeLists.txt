@@ -44,6 +44,8 @@ target_link_libraries(hybridtrack PRIVATE
   hybridtrack::igtl
   hybridtrack::devices
   hybridtrack::session
+  hybridtrack::emulators
+  hybridtrack::simdevices
   CLI11::CLI11
   tomlplusplus::tomlplusplus
   nlohmann_json::nlohmann_json

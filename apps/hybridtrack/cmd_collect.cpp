@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "hybridtrack/devices/tracker_runner.hpp"
+#include "hybridtrack/devices/drivers/tracker_runner.hpp"
 #include "hybridtrack/io/device_csv.hpp"
 #include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/session/collector.hpp"

@@ -23,13 +23,13 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "hybridtrack/core/bounded_queue.hpp"
 #include "hybridtrack/core/statistics.hpp"
-#include "hybridtrack/devices/tracker_runner.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
-#include "hybridtrack/fusion/bounded_queue.hpp"
+#include "hybridtrack/devices/drivers/tracker_runner.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 #include "json_output.hpp"
 #include "process_memory.hpp"
 #include "run_devices.hpp"
@@ -202,7 +202,7 @@ int run_live(const RunArgs& a) {
   const std::size_t tool_count = setup.session.tools.size();
   std::mutex tally_mutex;
   std::vector<ToolTally> tally(tool_count);
-  fusion::BoundedQueue<Judged> csv_queue(1 << 16);
+  BoundedQueue<Judged> csv_queue(1 << 16);
   std::FILE* csv = nullptr;
   if (!config.output.poses_csv.empty()) {
     csv = std::fopen(config.output.poses_csv.c_str(), "w");
@@ -307,7 +307,7 @@ int run_live(const RunArgs& a) {
   std::thread devices([&] {
     if (one_stream) {
       PacedFeed feed(pipeline, 0.0, /*from_first=*/false);
-      experiments::SimulatedStream stream(*setup.world, duration);
+      simdevices::SimulatedStream stream(*setup.world, duration);
       Sample s;
       while (!stop_signal->requested() && stream.next(s)) {
         sim_time.store(stream.frame_true_s());

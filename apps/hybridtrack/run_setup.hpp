@@ -14,12 +14,12 @@
 #include <vector>
 
 #include "hybridtrack/core/tool_definition.hpp"
-#include "hybridtrack/experiments/sim_session.hpp"
 #include "hybridtrack/fusion/engine.hpp"
 #include "hybridtrack/fusion/tool_estimator.hpp"
 #include "hybridtrack/io/recording.hpp"
 #include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/world.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 #include "startup_calibration.hpp"
 
 namespace hybridtrack::app {
@@ -40,7 +40,7 @@ struct RunSetup {
   StartupCalibration calibration;
   std::unique_ptr<sim::SimulatedWorld> world;  ///< the run's world (the run seed); simulated only
   /// The engine's tools; `scene_tool` is set for simulated devices only.
-  experiments::SimSession session;
+  simdevices::SimSession session;
   fusion::EngineOptions options;
   /// The frame the poses are served in: "Tracker" (the optical tracker's) or the reference tool's name.
   std::string reference_name = "Tracker";

@@ -1,3 +1,5 @@
+find_package(Threads REQUIRED)  # bounded_queue.hpp: std::mutex, std::condition_variable
+
 hybridtrack_module(core
   SOURCES
     error.cpp
@@ -6,6 +8,8 @@ hybridtrack_module(core
     statistics.cpp
     tool_definition.cpp
     tracking_status.cpp
-  DEPS
+  PUBLIC_DEPS
     Eigen3::Eigen
+    Threads::Threads
+  PRIVATE_DEPS
     fmt::fmt)

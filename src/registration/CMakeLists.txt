@@ -8,5 +8,7 @@ hybridtrack_module(registration
     robust_registration.cpp
     temporal_calibration.cpp
     clock_alignment.cpp
-  DEPS
-    hybridtrack::core)
+  PUBLIC_DEPS
+    hybridtrack::core
+  PRIVATE_DEPS
+    fmt::fmt)

@@ -7,9 +7,10 @@ hybridtrack_module(session
     dwell_detector.cpp
     dwell_records_csv.cpp
     run_config.cpp
-  DEPS
+  PUBLIC_DEPS
     hybridtrack::core
-    hybridtrack::io
     hybridtrack::field
-    hybridtrack::fusion)
-target_link_libraries(hybridtrack_session PRIVATE fmt::fmt)
+    hybridtrack::fusion
+  PRIVATE_DEPS
+    hybridtrack::io
+    fmt::fmt)
