@@ -48,6 +48,10 @@ hybridtrack_test(detection_test
           detection/detector_set_test.cpp
   DEPS hybridtrack::detection hybridtrack::registration)
 
+# The hardware path includes no simulator header (cmake/CheckLayering.cmake).
+add_test(NAME Layering.HardwarePathIncludesNoSimulatorHeader
+  COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${PROJECT_SOURCE_DIR}/cmake/CheckLayering.cmake)
+
 hybridtrack_test(session_test
   SOURCES session/collector_test.cpp session/run_config_test.cpp
   DEPS hybridtrack::session)
