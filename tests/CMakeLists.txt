@@ -53,8 +53,8 @@ add_test(NAME Layering.HardwarePathIncludesNoSimulatorHeader
   COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${PROJECT_SOURCE_DIR}/cmake/CheckLayering.cmake)
 
 hybridtrack_test(session_test
-  SOURCES session/collector_test.cpp session/run_config_test.cpp
-  DEPS hybridtrack::session)
+  SOURCES session/collector_test.cpp session/run_config_test.cpp session/device_session_test.cpp
+  DEPS hybridtrack::session hybridtrack::io)
 target_compile_definitions(session_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 hybridtrack_test(fusion_test
@@ -75,11 +75,28 @@ target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOU
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
           integration/run_cli_test.cpp integration/serve_cli_test.cpp integration/decode_cli_test.cpp
-          integration/hardware_cli_test.cpp
   DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>"
                                             HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test hybridtrack)
+
+# The real-tracker workflow on emulated trackers: per EM tracker, a fixture runs the
+# emulators on the or-case calibration session, `collect` and `calibrate-session` (about a
+# minute, in real time), and hardware_test runs on the session folder it wrote.
+set(HYBRIDTRACK_EMULATED_DIR "${CMAKE_CURRENT_BINARY_DIR}/emulated-sessions")
+foreach(em fob ndi-aurora)
+  add_test(NAME emulated_calibration_${em}
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/emulated-hardware --em ${em} --session ${HYBRIDTRACK_EMULATED_DIR}/${em}
+            --links ${HYBRIDTRACK_EMULATED_DIR}/${em}-links --exe $<TARGET_FILE:hybridtrack> calibrate)
+  set_tests_properties(emulated_calibration_${em} PROPERTIES FIXTURES_SETUP emulated_sessions TIMEOUT 300)
+endforeach()
+hybridtrack_test(hardware_test
+  SOURCES integration/hardware_cli_test.cpp
+  DEPS nlohmann_json::nlohmann_json
+  PROPERTIES FIXTURES_REQUIRED emulated_sessions ENVIRONMENT HYBRIDTRACK_EMULATED_DIR=${HYBRIDTRACK_EMULATED_DIR})
+target_compile_definitions(hardware_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>"
+                                                 HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(hardware_test hybridtrack)
 
 
 hybridtrack_test(sim_test

@@ -96,6 +96,12 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
   s.calibration = std::move(*calibration);
   const std::string& file = config.calibration.file;
 
+  if (!s.calibration.model) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("calibration.file {}: holds a registration only, no field model: real devices are "
+                            "never run uncorrected; {}",
+                            file, kHowToCalibrate));
+  }
   auto em = figures_for(s.calibration, config.em, true, file);
   if (!em) return std::unexpected(em.error());
   auto optical = figures_for(s.calibration, config.optical, false, file);

@@ -1,13 +1,18 @@
-// End-to-end tests of hybridtrack on emulated hardware: `hybridtrack emulate fob` and
-// `emulate ndi-polaris` as separate processes on ptys, sharing one scene clock, and
-// `hybridtrack run` with the shipped configs/emulated-hardware.toml pointed at them: the
-// whole stack from serial bytes to served poses. Faults injected by the emulators (an
-// unplugged Flock of Birds, bad NDI CRCs) must be reported, recovered from, and never served
-// as Ok from the failed device.
+// End-to-end tests of hybridtrack on emulated hardware: `hybridtrack emulate fob` (or
+// `emulate ndi-aurora`) and `emulate ndi-polaris` as separate processes on ptys, sharing one
+// scene clock, and `hybridtrack run` on them with no [simulation] anywhere in its
+// configuration: the whole stack from serial bytes to served poses. The configuration, the
+// tool files and the calibration are what the real-tracker workflow made with these devices:
+// CTest fixtures run `scripts/emulated-hardware calibrate` (emulators on the or-case
+// calibration session, `hybridtrack collect`, `hybridtrack calibrate-session`) once per EM
+// tracker, and these tests run on the session folder it wrote (HYBRIDTRACK_EMULATED_DIR).
+// Faults injected by the emulators (an unplugged Flock of Birds, bad NDI CRCs) must be
+// reported, recovered from, and never served as Ok from the failed device.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -24,7 +29,6 @@ namespace {
 
 using hybridtrack::testing::Background;
 using hybridtrack::testing::Cli;
-using hybridtrack::testing::cache_dir;
 using hybridtrack::testing::run;
 using ::testing::HasSubstr;
 
@@ -43,36 +47,54 @@ std::string replaced(std::string text, const std::string& from, const std::strin
   return text;
 }
 
+/// The session folder the calibration fixture wrote for EM tracker `em` ("fob", "ndi-aurora").
+std::string session_dir(const std::string& em) {
+  const char* dir = std::getenv("HYBRIDTRACK_EMULATED_DIR");
+  return std::string(dir != nullptr ? dir : "/nonexistent") + "/" + em;
+}
+
 class Hardware : public Cli {
  protected:
-  /// Starts both emulators (extra arguments each) and writes the shipped configuration with
-  /// this test's pty links and absolute tool-file paths as "hw.toml".
+  void SetUp() override {
+    Cli::SetUp();
+    for (const char* em : {"fob", "ndi-aurora"}) {
+      ASSERT_TRUE(std::filesystem::exists(session_dir(em) + "/run.toml"))
+          << "the emulated calibration fixture did not run: " << session_dir(em);
+    }
+  }
+
+  /// Starts both emulators (extra arguments each; `em` the EM tracker) and writes the run
+  /// configuration the calibration session made, with this test's pty links and absolute
+  /// paths, as "hw.toml".
   void start_emulators(const std::vector<std::string>& fob_extra = {},
-                       const std::vector<std::string>& ndi_extra = {}) {
+                       const std::vector<std::string>& ndi_extra = {}, const std::string& em = "fob") {
     char epoch_text[32];
     std::snprintf(epoch_text, sizeof epoch_text, "%.6f",
                   std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
     epoch_ = epoch_text;
     const std::string& epoch = epoch_;
-    std::vector<std::string> fob_args{"emulate", "fob", "--link", path("fob"), "--epoch", epoch, "--duration", "120"};
+    std::vector<std::string> fob_args{"emulate", em, "--link", path("fob"), "--epoch", epoch, "--duration", "120"};
     fob_args.insert(fob_args.end(), fob_extra.begin(), fob_extra.end());
     std::vector<std::string> ndi_args{"emulate", "ndi-polaris", "--link", path("ndi"), "--epoch", epoch,
                                       "--duration", "120"};
     ndi_args.insert(ndi_args.end(), ndi_extra.begin(), ndi_extra.end());
     fob_ = std::make_unique<Background>(fob_args, path("fob.log"));
     ndi_ = std::make_unique<Background>(ndi_args, path("ndi.log"));
-    ASSERT_THAT(fob_->wait_for_line("fob emulator"), HasSubstr("(linked from " + path("fob") + ")"))
+    ASSERT_THAT(fob_->wait_for_line(em + " emulator"), HasSubstr("(linked from " + path("fob") + ")"))
         << fob_->output();
     ASSERT_THAT(ndi_->wait_for_line("ndi-polaris emulator"), HasSubstr("(linked from " + path("ndi") + ")"))
         << ndi_->output();
 
-    const std::string source = HYBRIDTRACK_SOURCE_DIR;
-    std::string config = read_file(source + "/configs/emulated-hardware.toml");
-    ASSERT_THAT(config, HasSubstr("/tmp/hybridtrack-fob"));
-    config = replaced(config, "/tmp/hybridtrack-fob", path("fob"));
-    config = replaced(config, "/tmp/hybridtrack-ndi", path("ndi"));
-    config = replaced(config, "\"configs/tools/", "\"" + source + "/configs/tools/");
-    config += "\n[calibration]\ncache_dir = \"" + cache_dir() + "\"\n[server]\nport = 0\n";
+    const std::string session = session_dir(em);
+    std::string config = read_file(session + "/run.toml");
+    const std::string links = session + "-links/";
+    ASSERT_THAT(config, HasSubstr(links + "hybridtrack-" + em));
+    ASSERT_THAT(config, ::testing::Not(HasSubstr("[simulation]")));
+    config = replaced(config, links + "hybridtrack-" + em, path("fob"));
+    config = replaced(config, links + "hybridtrack-ndi", path("ndi"));
+    config = replaced(config, "'tools/", "'" + session + "/tools/");
+    config = replaced(config, "'calibration.json'", "'" + session + "/calibration.json'");
+    config += "\n[server]\nport = 0\n";
     write("hw.toml", config);
   }
 
@@ -117,8 +139,8 @@ TEST_F(Hardware, TheShippedConfigRunsTheHybridSystemOnEmulatedTrackers) {
   EXPECT_EQ(optical["faults"].get<int>(), 0) << optical.dump();
   EXPECT_THAT(em["driver_counts"].get<std::string>(), HasSubstr("rejected 0,"));
   EXPECT_THAT(optical["driver_counts"].get<std::string>(), HasSubstr("bad CRC 0,"));
-  // Both tools tracked, fused from both devices, mostly Ok (the EM correction and the
-  // registration are the scenario's start-up calibration; the emulators measure that room).
+  // Both tools tracked, fused from both devices, mostly Ok (the EM correction, the
+  // registration, the jitter law and the latency are what calibrate-session measured).
   for (const char* tool : {"Stylus", "Reference"}) {
     EXPECT_GT(s["tools"][tool]["served"].get<int>(), 500) << tool;
     EXPECT_GT(s["tools"][tool]["ok_share"].get<double>(), 0.8) << tool << ": " << s["tools"][tool].dump();
@@ -191,15 +213,76 @@ TEST_F(Hardware, BadNdiCrcsAreCountedAndTrackingGoesOn) {
   EXPECT_GT(optical["other_samples"].get<int>(), 0) << optical.dump();  // the frames with a bad CRC: Invalid
 }
 
+/// [tools] and [calibration] of the fob calibration session, for hand-written configurations.
+std::string session_files(const std::string& em = "fob") {
+  const std::string s = session_dir(em);
+  return "[tools]\nfiles = [\"" + s + "/tools/reference.toml\", \"" + s + "/tools/stylus.toml\"]\n[calibration]\nfile = \"" +
+         s + "/calibration.json\"\n";
+}
+
+// collect -> calibrate-session -> run with an NDI Aurora instead of the Flock of Birds: the
+// same tool files, a calibration made with the Aurora.
+TEST_F(Hardware, TheWorkflowRunsOnAnAuroraAndAPolaris) {
+  start_emulators({}, {}, "ndi-aurora");
+  const nlohmann::json s = run_on_emulators(6, "--scene-epoch " + epoch_);
+  ASSERT_FALSE(s.is_null());
+  EXPECT_TRUE(s["ground_truth"].get<bool>());
+  EXPECT_EQ(device(s, "em")["driver"], "ndi");
+  EXPECT_EQ(device(s, "em")["faults"].get<int>(), 0);
+  for (const char* tool : {"Stylus", "Reference"}) {
+    const nlohmann::json& t = s["tools"][tool];
+    EXPECT_GT(t["ok_share"].get<double>(), 0.95) << tool << ": " << t.dump();
+    EXPECT_LT(t["ok_error_mean_mm"].get<double>(), 0.5) << tool << ": " << t.dump();
+    EXPECT_EQ(t["ok_above_limit"].get<int>(), 0) << tool << ": " << t.dump();
+  }
+  EXPECT_THAT(output_, HasSubstr("device figures: EM jitter"));
+  EXPECT_THAT(output_, HasSubstr("(measured over"));
+}
+
+// Real devices never run on a made-up room: no calibration, a calibration made with another
+// EM tracker, or no tool files, and the run refuses to start, naming what is missing and the
+// command that makes it.
+TEST_F(Hardware, WithoutTheirOwnCalibrationRealDevicesRefuseToStart) {
+  const std::string devices = "[devices.em]\ndriver = \"fob\"\nport = \"" + path("fob") +
+                              "\"\n[devices.optical]\ndriver = \"ndi\"\nport = \"" + path("ndi") + "\"\n";
+  const std::string s = session_dir("fob");
+  write("no-cal.toml", devices + "[tools]\nfiles = [\"" + s + "/tools/stylus.toml\"]\n");
+  auto r = run("run --config " + path("no-cal.toml") + " --duration 2 --view none --no-server");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("error: calibration.file: a run on fob, ndi or replay devices needs a calibration"));
+  EXPECT_THAT(r.output, HasSubstr("hybridtrack collect"));
+  write("no-tools.toml", devices + "[calibration]\nfile = \"" + s + "/calibration.json\"\n");
+  r = run("run --config " + path("no-tools.toml") + " --duration 2 --view none --no-server");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("error: tools.files: a run on fob, ndi or replay devices needs a tool file"));
+  // The Aurora session's calibration with a Flock of Birds configured.
+  write("other.toml", devices + session_files("ndi-aurora"));
+  r = run("run --config " + path("other.toml") + " --duration 2 --view none --no-server");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("made with EM device kind 'ndi', but devices.em.driver is \"fob\""));
+  // The design tool files (sensor offsets not measured yet) with a calibration.
+  write("design.toml", devices + "[tools]\nfiles = [\"" + std::string(HYBRIDTRACK_SOURCE_DIR) +
+                           "/configs/tools/stylus.toml\"]\n[calibration]\nfile = \"" + s + "/calibration.json\"\n");
+  r = run("run --config " + path("design.toml") + " --duration 2 --view none --no-server");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("sensor 's1' of 'Stylus' has no measured T_tool_sensor"));
+  // A simulated device cannot stand in for one of them.
+  write("mixed.toml", "[devices.em]\ndriver = \"fob\"\nport = \"" + path("fob") + "\"\n" + session_files());
+  r = run("run --config " + path("mixed.toml") + " --duration 2 --view none --no-server");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("devices.optical.driver \"sim\": a simulated device cannot be mixed"));
+}
+
 TEST_F(Hardware, ADeviceThatIsNotThereIsAClearError) {
   write("bad.toml", "[devices.em]\ndriver = \"fob\"\nport = \"" + path("no-such-port") +
-                        "\"\n[server]\nport = 0\n[calibration]\ncache_dir = \"" + cache_dir() + "\"\n");
+                        "\"\n[devices.optical]\ndriver = \"ndi\"\nport = \"" + path("no-such-port") +
+                        "\"\n[server]\nport = 0\n" + session_files());
   // With every output open (their threads are running when the device is opened).
   const auto r = run("run --config " + path("bad.toml") + " --duration 2 --view none --poses-csv " +
                      path("poses.csv") + " --record " + path("r.igs.mha"));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::Not(HasSubstr("terminate")));
-  EXPECT_THAT(r.output, HasSubstr("devices.em: "));
+  EXPECT_THAT(r.output, HasSubstr("devices.optical: "));
   EXPECT_THAT(r.output, HasSubstr(path("no-such-port") + ": cannot open"));
 }
 
@@ -225,10 +308,11 @@ TEST_F(Hardware, AnNdiEmulatorOverTcpServesAVegaClient) {
   Background vega({"emulate", "ndi-polaris", "--tcp", "0", "--duration", "60"}, path("vega.log"));
   const std::string line = vega.wait_for_line("listening on 127.0.0.1:");
   ASSERT_FALSE(line.empty()) << vega.output();
+  // The EM device replays the fob calibration session's recording (its own clock).
   write("vega.toml", "[devices.optical]\ndriver = \"ndi\"\ntcp = \"127.0.0.1:" + line + "\"\ntool_files = [\"" +
                          std::string(HYBRIDTRACK_SOURCE_DIR) + "/configs/tools/emulated-tool-1.rom\"]\n" +
-                         "[devices.em]\ndriver = \"sim\"\n[server]\nport = 0\n[calibration]\ncache_dir = \"" +
-                         cache_dir() + "\"\n");
+                         "[devices.em]\ndriver = \"replay\"\nfile = \"" + session_dir("fob") +
+                         "/em.csv\"\nfile_format = \"device-csv\"\n[server]\nport = 0\n" + session_files());
   const auto r = run("run --config " + path("vega.toml") + " --duration 3 --view none --summary-json " +
                      path("vega.json"));
   ASSERT_EQ(r.exit_code, 0) << r.output << vega.output();
