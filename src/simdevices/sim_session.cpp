@@ -8,6 +8,7 @@
 #include <cstdlib>
 
 #include "hybridtrack/detection/detector_set.hpp"
+#include "hybridtrack/fusion/engine_defaults.hpp"
 #include "hybridtrack/simdevices/em_noise_model.hpp"
 
 namespace hybridtrack::simdevices {
@@ -53,24 +54,13 @@ Result<SimSession> make_sim_session(const sim::SimulatedWorld& world, std::span<
 
 fusion::EngineOptions default_engine_options(const sim::SimulatedWorld& world, const field::Calibration& calibration,
                                              fusion::FusionMode mode) {
+  // The policy real devices use (`fusion::default_engine_options`), with the scene's figures.
   const sim::Scene& scene = world.scene();
-  fusion::EngineOptions o;
+  fusion::EngineOptions o = fusion::default_engine_options(mode, noise_model_of(scene.em), calibration);
   o.optical_device = scene.optical.device_id;
   o.em_device = scene.em.device_id;
   o.optical_latency_s = scene.optical.latency_s;
   o.em_latency_s = scene.em.latency_s;
-  o.fusion.mode = mode;
-  o.detectors.noise = noise_model_of(scene.em);
-  if (std::isfinite(calibration.fit.cv_p95_mm)) o.fusion.calibration_allowance_mm = calibration.fit.cv_p95_mm;
-  if (mode == fusion::FusionMode::Arbitration) {
-    o.detectors.detectors = 1u << detection::detector_index("pair-distance");
-    o.detectors.fixed_threshold_mm = 1.0;
-  } else {
-    o.detectors.detectors = (1u << detection::detector_index("pair-distance")) |
-                            (1u << detection::detector_index("shape")) | (1u << detection::detector_index("temporal"));
-    const double share = 0.01 / 3.0;
-    o.detectors.false_alarm_rate = {share, share, share, share, share};
-  }
   return o;
 }
 

@@ -29,14 +29,10 @@ struct SimSession {
 [[nodiscard]] Result<SimSession> make_sim_session(const sim::SimulatedWorld& world,
                                                   std::span<const std::string> track = {});
 
-/// hybridtrack's default engine settings for a world and a calibration:
-///  - device ids and latencies from the scene (the simulator states them; a real device's
-///    come from the configuration or temporal calibration);
-///  - EM noise model of the scene's EM device (`noise_model_of`);
-///  - fused: the shape, pair-distance and temporal detectors with noise-model thresholds at
-///    a 1 % false-alarm rate per tool and cycle (the optical cross-check's role is played by
-///    the online bias); calibration allowance = the calibration's cross-validated p95;
-///  - arbitration (the paper): its two-sensor check (eq. 4) at a fixed 1 mm threshold.
+/// hybridtrack's default engine settings (`fusion::default_engine_options`) for a world and a
+/// calibration, with the scene's own figures: its device ids and latencies (the simulator
+/// states them; a real device's come from its calibration file) and the noise model of its
+/// EM device (`noise_model_of`).
 [[nodiscard]] fusion::EngineOptions default_engine_options(const sim::SimulatedWorld& world,
                                                            const field::Calibration& calibration,
                                                            fusion::FusionMode mode);
