@@ -1,4 +1,5 @@
 add_executable(hybridtrack
+  cmd_align_clocks.cpp
   cmd_bench.cpp
   cmd_calibrate.cpp
   cmd_calibrate_session.cpp

@@ -11,6 +11,7 @@
 #include <fmt/ranges.h>
 
 #include "commands.hpp"
+#include "hybridtrack/io/tool_file.hpp"
 #include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/io/calibration_csv.hpp"
 #include "hybridtrack/registration/hand_eye.hpp"
@@ -24,6 +25,8 @@ namespace {
 struct HandEyeArgs {
   std::string pairs_path;
   std::string out_path;
+  std::string tool_path;    ///< tool file to write T_tool_sensor into
+  std::string sensor_name;  ///< its sensor
   bool no_robust = false;
   bool no_refine = false;
   bool no_baseline = false;
@@ -167,7 +170,33 @@ int run_handeye(const HandEyeArgs& a) {
   }
   if (!report->usable()) {
     fmt::print(stderr, "warning: the hand-eye calibration is not usable: {}\n", report->degeneracy());
+    if (!a.tool_path.empty()) fmt::print(stderr, "warning: --tool: {} left as it was\n", a.tool_path);
     return kExitNotUsable;
+  }
+  // The measured T_marker_sensor goes into the tool file: the marker frame is the tool frame.
+  if (!a.tool_path.empty()) {
+    auto tool = io::read_tool_file(a.tool_path);
+    if (!tool) {
+      fmt::print(stderr, "error: --tool: {}\n", tool.error().message);
+      return kExitInputError;
+    }
+    const auto sensor = std::find_if(tool->sensors.begin(), tool->sensors.end(),
+                                     [&](const ToolSensor& s) { return s.name == a.sensor_name; });
+    if (sensor == tool->sensors.end()) {
+      fmt::print(stderr, "error: --sensor: '{}' is not a sensor of tool '{}' ({})\n", a.sensor_name, tool->name,
+                 a.tool_path);
+      return kExitInputError;
+    }
+    sensor->T_tool_sensor = report->T_marker_sensor;
+    sensor->measured = true;
+    sensor->provenance = fmt::format("handeye {}: {} rows, position residual RMS {:.3f} mm", a.pairs_path,
+                                     report->position_residuals_mm.size() - report->rejected.size(),
+                                     report->position_residual_rms_mm);
+    if (auto w = io::write_tool_file(a.tool_path, *tool); !w) {
+      fmt::print(stderr, "error: --tool: {}\n", w.error().message);
+      return kExitInputError;
+    }
+    fmt::print("tool file: {} (T_tool_sensor of '{}' written)\n", a.tool_path, a.sensor_name);
   }
   return kExitOk;
 }
@@ -182,13 +211,23 @@ void add_handeye_command(CLI::App& app, int& exit_code) {
                   "CSV with em_x..em_z,em_qw..em_qz (EM sensor pose) and opt_x..opt_z,opt_qw..opt_qz (marker pose)")
       ->required();
   cmd->add_option("--out", a->out_path, "Write the report as JSON to this file");
+  cmd->add_option("--tool", a->tool_path, "Tool file to write the measured T_tool_sensor into (when usable)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--sensor", a->sensor_name, "With --tool: the tool file's sensor the pairs are of");
   cmd->add_flag("--no-robust", a->no_robust, "Use every row (no outlier rejection)");
   cmd->add_flag("--no-refine", a->no_refine, "Closed form only (no Levenberg-Marquardt refinement)");
   cmd->add_flag("--no-baseline", a->no_baseline, "Skip the paper's Monte-Carlo offset baseline");
   cmd->add_option("--lever", a->lever_mm, "Refinement: weight of rotation against translation (mm per rad)")
       ->check(positive_number());
   cmd->add_option("--seed", a->seed, "Seed of the robust subset sampler and the Monte-Carlo search");
-  cmd->callback([a, &exit_code] { exit_code = run_handeye(*a); });
+  cmd->callback([a, &exit_code] {
+    if (a->tool_path.empty() != a->sensor_name.empty()) {
+      fmt::print(stderr, "error: --tool and --sensor go together (the tool file and which of its sensors)\n");
+      exit_code = kExitUsage;
+      return;
+    }
+    exit_code = run_handeye(*a);
+  });
 }
 
 }  // namespace hybridtrack::app

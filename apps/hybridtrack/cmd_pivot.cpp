@@ -6,6 +6,7 @@
 #include <fmt/ranges.h>
 
 #include "commands.hpp"
+#include "hybridtrack/io/tool_file.hpp"
 #include "hybridtrack/io/pose_series.hpp"
 #include "hybridtrack/registration/pivot_calibration.hpp"
 #include "json_output.hpp"
@@ -17,6 +18,7 @@ struct PivotArgs {
   std::string poses_path;
   std::string transform;
   std::string out_path;
+  std::string tool_path;
   bool no_robust = false;
   double max_condition = 50.0;
   double max_rms_mm = 5.0;
@@ -82,6 +84,24 @@ int run_pivot(const PivotArgs& args) {
       return kExitInputError;
     }
   }
+  // The measured tip goes into the tool file (only a usable one).
+  if (!args.tool_path.empty() && why.empty()) {
+    auto tool = io::read_tool_file(args.tool_path);
+    if (!tool) {
+      fmt::print(stderr, "error: --tool: {}\n", tool.error().message);
+      return kExitInputError;
+    }
+    tool->p_tip_in_tool_mm = tip;
+    tool->tip_provenance = fmt::format("pivot {} over {} poses: RMS {:.3f} mm", args.poses_path,
+                                       poses.size() - report->rejected.size(), report->rms_mm);
+    if (auto w = io::write_tool_file(args.tool_path, *tool); !w) {
+      fmt::print(stderr, "error: --tool: {}\n", w.error().message);
+      return kExitInputError;
+    }
+    fmt::print("tool file:        {} (tip written)\n", args.tool_path);
+  } else if (!args.tool_path.empty()) {
+    fmt::print(stderr, "warning: --tool: {} left as it was (the calibration is not usable)\n", args.tool_path);
+  }
   return why.empty() ? kExitOk : kExitNotUsable;
 }
 
@@ -95,6 +115,8 @@ void add_pivot_command(CLI::App& app, int& exit_code) {
       ->required();
   cmd->add_option("--transform", args->transform, "Sequence files: the transform to use, e.g. StylusToTracker");
   cmd->add_option("--out", args->out_path, "Write the report as JSON to this file");
+  cmd->add_option("--tool", args->tool_path, "Tool file to write the measured tip into (when usable)")
+      ->check(CLI::ExistingFile);
   cmd->add_flag("--no-robust", args->no_robust, "Plain least squares over all poses (no outlier rejection)");
   cmd->add_option("--max-condition", args->max_condition, "Largest acceptable condition number (too little rotation)")
       ->check(positive_number());

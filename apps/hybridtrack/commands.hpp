@@ -22,6 +22,7 @@ void add_register_command(CLI::App& app, int& exit_code);
 void add_pivot_command(CLI::App& app, int& exit_code);
 void add_run_command(CLI::App& app, int& exit_code);
 void add_collect_command(CLI::App& app, int& exit_code);
+void add_align_clocks_command(CLI::App& app, int& exit_code);
 void add_calibrate_session_command(CLI::App& app, int& exit_code);
 void add_simulate_command(CLI::App& app, int& exit_code);
 void add_calibrate_command(CLI::App& app, int& exit_code);

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   int exit_code = hybridtrack::app::kExitOk;
   hybridtrack::app::add_run_command(app, exit_code);
   hybridtrack::app::add_collect_command(app, exit_code);
+  hybridtrack::app::add_align_clocks_command(app, exit_code);
   hybridtrack::app::add_calibrate_session_command(app, exit_code);
   hybridtrack::app::add_register_command(app, exit_code);
   hybridtrack::app::add_pivot_command(app, exit_code);

@@ -13,8 +13,7 @@
 #include "hybridtrack/devices/drivers/ndi_tracker.hpp"
 #include "hybridtrack/devices/drivers/replay_tracker.hpp"
 #include "hybridtrack/devices/transport/transport.hpp"
-#include "hybridtrack/io/device_csv.hpp"
-#include "hybridtrack/io/ndi_track_export.hpp"
+#include "hybridtrack/session/replay_samples.hpp"
 #include "hybridtrack/io/recording.hpp"
 
 namespace hybridtrack::app {
@@ -145,15 +144,10 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
       out.all_simulated = false;
       std::vector<Sample> samples;
       double t0 = std::numeric_limits<double>::quiet_NaN();
-      if (c.file_format == "device-csv") {
-        auto read = io::read_device_csv(c.file, {t.device_id, t.source});
+      if (c.file_format != "recording") {
+        auto read = session::read_replay_samples(c, t.device_id, t.source);
         if (!read) return std::unexpected(config_error(role, "file: " + read.error().message));
         samples = std::move(*read);
-      } else if (c.file_format == "ndi-track") {
-        auto read = io::read_ndi_track_export(c.file, {*c.counter_rate_hz});
-        if (!read) return std::unexpected(config_error(role, "file: " + read.error().message));
-        samples = io::ndi_track_samples(*read, t.device_id, t.source);
-        for (Sample& s : samples) ++s.sensor_id;  // the k-th tool of the export is channel k + 1
       } else {
         if (!recording || recording_path != c.file) {
           auto r = io::read_recording(c.file);
@@ -173,8 +167,10 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
       const double stated_mm = c.error_mm ? *c.error_mm
                                           : std::max(devices::kNdiPolarisRmsMm, setup.optical_error_mm.value_or(0.0));
       for (Sample& s : samples) {
-        s.time.host_s += c.time_offset_s;
-        s.time.device_s += c.time_offset_s;
+        if (c.file_format == "recording") {
+          s.time.host_s += c.time_offset_s;
+          s.time.device_s += c.time_offset_s;
+        }
         if (!em && !std::isfinite(s.error_mm)) s.error_mm = stated_mm;
       }
       // A device file's times are the session's (file time + time_offset_s): the two

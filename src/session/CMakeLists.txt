@@ -6,6 +6,7 @@ hybridtrack_module(session
     device_session.cpp
     dwell_detector.cpp
     dwell_records_csv.cpp
+    replay_samples.cpp
     run_config.cpp
   PUBLIC_DEPS
     hybridtrack::core

@@ -109,7 +109,7 @@ TEST_F(CalibrationCli, CalibrationFileIsSelfDescribingAndChecksummed) {
   calibrate("trilinear");
   const nlohmann::json j = read_json("trilinear.json");
   EXPECT_EQ(j.at("format"), "hybridtrack-calibration");
-  EXPECT_EQ(j.at("version"), 1);
+  EXPECT_EQ(j.at("version"), 2);
   EXPECT_EQ(j.at("method"), "trilinear");
   EXPECT_EQ(j.at("em_device"), "sim:test");
   EXPECT_EQ(j.at("units").at("length"), "mm");

@@ -119,6 +119,16 @@ TEST_F(Cli, PivotOnSyntheticCsvKnownAnswer) {
   EXPECT_NEAR(pivot[2], 3.0, 1e-6);
   EXPECT_LT(j.at("rms_mm").get<double>(), 1e-6);
   EXPECT_EQ(j.at("rejected_count").get<int>(), 0);
+
+  // With --tool the measured tip goes into the tool file, the rest of it kept.
+  write("stylus.toml", "format = \"hybridtrack-tool\"\nversion = 1\nname = \"Stylus\"\n[optical]\nchannel = 2\n");
+  const CliResult t = run("pivot --no-robust --poses " + path("poses.csv") + " --tool " + path("stylus.toml"));
+  ASSERT_EQ(t.exit_code, 0) << t.output;
+  EXPECT_NE(t.output.find("(tip written)"), std::string::npos) << t.output;
+  const std::string tool = read("stylus.toml");
+  EXPECT_NE(tool.find("[tip]\nposition_mm = ["), std::string::npos) << tool;
+  EXPECT_NE(tool.find("provenance = \"pivot "), std::string::npos) << tool;
+  EXPECT_NE(tool.find("[optical]\nchannel = 2"), std::string::npos) << tool;
 }
 
 TEST_F(Cli, PivotWithTooLittleRotationSaysSo) {

@@ -273,6 +273,41 @@ TEST_F(Hardware, WithoutTheirOwnCalibrationRealDevicesRefuseToStart) {
   EXPECT_THAT(r.output, HasSubstr("devices.optical.driver \"sim\": a simulated device cannot be mixed"));
 }
 
+// `handeye --tool` writes what it measures into the tool file: the reference sensor's rows of
+// the calibration session give the T_tool_sensor calibrate-session found.
+TEST_F(Hardware, HandEyeWritesTheMeasuredSensorPoseIntoTheToolFile) {
+  const std::string s = session_dir("fob");
+  std::ifstream in(s + "/dwells.csv");
+  std::string line, rows;
+  std::getline(in, line);
+  rows = line + "\n";
+  int n = 0;
+  while (std::getline(in, line)) {
+    if (line.find(",Reference,reference,") != std::string::npos) {
+      rows += line + "\n";
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 10);
+  write("reference-pairs.csv", rows);
+  write("reference.toml", read_file(std::string(HYBRIDTRACK_SOURCE_DIR) + "/configs/tools/reference.toml"));
+  const auto r = run("handeye --pairs " + path("reference-pairs.csv") + " --tool " + path("reference.toml") +
+                     " --sensor reference --no-baseline");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("T_tool_sensor of 'reference' written"));
+  const std::string written = read("reference.toml");
+  EXPECT_THAT(written, HasSubstr("measured = true"));
+  EXPECT_THAT(written, HasSubstr("provenance = \"handeye "));
+  // The same rows as calibrate-session's: the same position, to the digits both print.
+  const std::string session_tool = read_file(s + "/tools/reference.toml");
+  const auto position = [](const std::string& text) {
+    const std::size_t at = text.find("position_mm = [");
+    return text.substr(at, text.find(']', at) - at);
+  };
+  EXPECT_EQ(position(written).substr(0, 22), position(session_tool).substr(0, 22));
+  EXPECT_EQ(run("handeye --pairs " + path("reference-pairs.csv") + " --tool " + path("reference.toml")).exit_code, 2);
+}
+
 TEST_F(Hardware, ADeviceThatIsNotThereIsAClearError) {
   write("bad.toml", "[devices.em]\ndriver = \"fob\"\nport = \"" + path("no-such-port") +
                         "\"\n[devices.optical]\ndriver = \"ndi\"\nport = \"" + path("no-such-port") +
