@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sys/wait.h>
 #include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -268,3 +269,59 @@ TEST_F(Cli, SimulateBadInputNamesTheProblem) {
 }
 
 }  // namespace
+
+namespace {
+
+/// A device CSV of one sensor following a random (non-periodic) path: straight moves between
+/// waypoints one second apart at random places; its times shifted by `shift_s`.
+std::string wandering_device_csv(std::uint32_t channel, double rate_hz, double shift_s, double noise_mm) {
+  unsigned path_state = 11;
+  const auto uniform = [](unsigned& st) {
+    st = st * 1103515245u + 12345u;
+    return static_cast<double>(st >> 8 & 0xffff) / 65535.0 - 0.5;
+  };
+  std::vector<Eigen::Vector3d> waypoints;
+  for (int k = 0; k <= 61; ++k) {
+    const double x = 150 * uniform(path_state), y = 150 * uniform(path_state), z = 80 * uniform(path_state);
+    waypoints.emplace_back(x, y, z);
+  }
+  unsigned noise_state = 7 + channel;
+  std::string csv = "t,sensor,status,x,y,z,qw,qx,qy,qz,quality\n";
+  for (int i = 0; i < static_cast<int>(60.0 * rate_hz); ++i) {
+    const double t = i / rate_hz;
+    const auto k = static_cast<std::size_t>(t);
+    const Eigen::Vector3d p = waypoints[k] + (t - static_cast<double>(k)) * (waypoints[k + 1] - waypoints[k]);
+    char line[200];
+    std::snprintf(line, sizeof line, "%.6f,%u,OK,%.4f,%.4f,%.4f,1,0,0,0,\n", t + shift_s, channel,
+                  p.x() + noise_mm * uniform(noise_state), p.y() + noise_mm * uniform(noise_state),
+                  p.z() + noise_mm * uniform(noise_state));
+    csv += line;
+  }
+  return csv;
+}
+
+}  // namespace
+
+TEST_F(Cli, AlignClocksFindsTheOffsetOfTwoFilesThatShareNoClock) {
+  write("optical.csv", wandering_device_csv(1, 20.0, 0.0, 0.2));
+  write("em.csv", wandering_device_csv(2, 40.0, 17.3, 0.5));
+  write("tool.toml",
+        "format = \"hybridtrack-tool\"\nversion = 1\nname = \"Probe\"\n[optical]\nchannel = 1\n[[sensors]]\nname = "
+        "\"tip\"\nchannel = 2\n");
+  write("replay.toml",
+        "[devices.optical]\ndriver = \"replay\"\nfile = \"optical.csv\"\nfile_format = \"device-csv\"\n"
+        "[devices.em]\ndriver = \"replay\"\nfile = \"em.csv\"\nfile_format = \"device-csv\"\n"
+        "[tools]\nfiles = [\"tool.toml\"]\n");
+  const CliResult r = run("align-clocks --config " + path("replay.toml") + " --out " + path("aligned.toml"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("the EM file runs 17.30"), std::string::npos) << r.output;
+  const std::string aligned = read("aligned.toml");
+  const std::size_t at = aligned.find("time_offset_s = ");
+  ASSERT_NE(at, std::string::npos) << aligned;
+  EXPECT_NEAR(std::stod(aligned.substr(at + 16)), -17.3, 0.01) << aligned;
+  // The written configuration replays on one clock: it still parses, with absolute paths.
+  EXPECT_NE(aligned.find(path("em.csv")), std::string::npos) << aligned;
+  // A device that is not replayed from a device file is refused.
+  write("live.toml", "[devices.em]\ndriver = \"fob\"\nport = \"/dev/null\"\n[tools]\nfiles = [\"tool.toml\"]\n");
+  EXPECT_EQ(run("align-clocks --config " + path("live.toml")).exit_code, 1);
+}
