@@ -16,6 +16,9 @@ hybridtrack_fuzz(run_config_fuzz hybridtrack::session)
 hybridtrack_fuzz(body_file_fuzz hybridtrack::io)
 hybridtrack_fuzz(calibration_file_fuzz hybridtrack::field nlohmann_json::nlohmann_json)
 hybridtrack_fuzz(scene_file_fuzz hybridtrack::sim)
+hybridtrack_fuzz(tool_file_fuzz hybridtrack::io)
+hybridtrack_fuzz(ndi_track_fuzz hybridtrack::io)
+hybridtrack_fuzz(device_csv_fuzz hybridtrack::io)
 
 # The binary seeds of fuzz/corpus, from the project's encoders (scripts/fuzz --seed).
 add_executable(make_corpus make_corpus.cpp)
