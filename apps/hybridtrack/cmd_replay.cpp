@@ -54,7 +54,7 @@ constexpr double kRepeatGapS = 1.0;
 
 /// The engine inputs of a replay.
 struct ReplayEngine {
-  std::vector<fusion::EngineTool> tools;
+  std::vector<ToolDefinition> tools;
   fusion::EngineOptions options;
   field::Calibration calibration;
   std::string calibration_origin;
@@ -83,9 +83,9 @@ std::expected<ReplayEngine, int> engine_for_recording(const io::Recording& recor
   auto setup = prepare_run(config);
   if (!setup) return std::unexpected(setup.error());
   for (std::size_t k = 0; k < info.tools.size(); ++k) {
-    const fusion::EngineTool& now = setup->session.tools[k];
+    const ToolDefinition& now = setup->session.tools[k];
     const io::RecordingTool& then = info.tools[k];
-    if (now.name != then.name || now.optical_id != then.optical_id || now.em_ids != then.em_ids) {
+    if (now.name != then.name || optical_channel(now) != then.optical_id || em_channels(now) != then.em_ids) {
       fmt::print(stderr, "error: {}: tool '{}' of the recording has other device ids than in scenario '{}'\n", a.file,
                  then.name, info.scenario);
       return std::unexpected(kExitInputError);
@@ -126,7 +126,13 @@ std::expected<ReplayEngine, int> engine_for_import(const io::Recording& recordin
   std::string reference = "Tracker";
   for (std::size_t k = 0; k < recording.info.tools.size(); ++k) {
     const io::RecordingTool& tool = recording.info.tools[k];
-    e.tools.push_back(fusion::EngineTool{tool.name, tool.optical_id, {}, {}});
+    ToolDefinition imported;
+    imported.name = tool.name;
+    if (tool.optical_id) {
+      imported.optical = ToolOpticalPart{};
+      imported.optical->channel = *tool.optical_id;
+    }
+    e.tools.push_back(std::move(imported));
     if (config.fusion.reference == tool.name) {
       e.options.reference_tool = k;
       reference = tool.name;
@@ -329,7 +335,7 @@ int run_replay(const ReplayArgs& a) {
     for (const io::RecordedEvent& e : recording.events) {
       for (const Sample& smp : e.samples) {
         for (std::size_t k = 0; k < setup.tools.size(); ++k) {
-          if (setup.tools[k].optical_id != smp.sensor_id) continue;
+          if (optical_channel(setup.tools[k]) != smp.sensor_id) continue;
           ++then_ok[k].served;
           if (smp.status == TrackingStatus::Ok) ++then_ok[k].ok;
         }

@@ -167,7 +167,7 @@ int run_live(const RunArgs& a) {
       fmt::print(stderr, "error: --scene-epoch: simulation.scenario: {}\n", scene.error().message);
       return kExitInputError;
     }
-    for (const fusion::EngineTool& tool : setup.session.tools) {
+    for (const ToolDefinition& tool : setup.session.tools) {
       const auto it = std::find_if(scene->tools.begin(), scene->tools.end(),
                                    [&](const sim::ToolSpec& t) { return t.name == tool.name; });
       if (it == scene->tools.end()) {

@@ -28,7 +28,7 @@ Result<void> apply_fusion_config(const session::FusionConfig& f, fusion::EngineO
 }
 
 /// The simulated devices' latencies (the scene's unless configured) and the reference tool.
-Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion::EngineTool>& tools,
+Result<void> apply_config(const session::RunConfig& c, const std::vector<ToolDefinition>& tools,
                           fusion::EngineOptions& o) {
   if (c.optical.latency_s) o.optical_latency_s = *c.optical.latency_s;
   if (c.em.latency_s) o.em_latency_s = *c.em.latency_s;
@@ -41,7 +41,7 @@ Result<void> apply_config(const session::RunConfig& c, const std::vector<fusion:
           ErrorCode::InvalidArgument,
           fmt::format("fusion.reference: '{}' is not a tracked tool (use \"optical\" or a tool name)", f.reference));
     }
-    if (!tools[r].optical_id) {
+    if (!tools[r].has_optical()) {
       return fail(ErrorCode::InvalidArgument, fmt::format("fusion.reference: '{}' has no LEDs", f.reference));
     }
     o.reference_tool = r;
@@ -65,7 +65,7 @@ std::expected<RunSetup, int> prepare_device_run(session::RunConfig config, RunSe
   }
   s.simulated = false;
   s.tool_definitions = ds->tools;
-  for (const ToolDefinition& tool : ds->tools) s.session.tools.push_back(fusion::engine_tool_of(tool));
+  s.session.tools = ds->tools;
   s.calibration.calibration = std::move(ds->calibration);
   s.calibration.origin = fmt::format("file {}", config.calibration.file);
   s.options = ds->options;
@@ -179,10 +179,10 @@ std::expected<RunSetup, int> prepare_run(session::RunConfig config, bool quiet) 
   return s;
 }
 
-std::vector<std::string> served_device_names(const std::vector<fusion::EngineTool>& tools,
+std::vector<std::string> served_device_names(const std::vector<ToolDefinition>& tools,
                                              const std::string& reference_name) {
   std::vector<std::string> names;
-  for (const fusion::EngineTool& tool : tools) {
+  for (const ToolDefinition& tool : tools) {
     // The reference tool itself stays in the tracker's frame.
     const bool is_reference = tool.name == reference_name;
     names.push_back(igtl::transform_device_name(tool.name, is_reference ? "Tracker" : reference_name));
@@ -199,8 +199,8 @@ io::RecordingInfo recording_info(const RunSetup& setup) {
   info.reference = setup.reference_name;
   info.optical_device = setup.options.optical_device;
   info.em_device = setup.options.em_device;
-  for (const fusion::EngineTool& tool : setup.session.tools) {
-    info.tools.push_back(io::RecordingTool{tool.name, tool.optical_id, tool.em_ids});
+  for (const ToolDefinition& tool : setup.session.tools) {
+    info.tools.push_back(io::RecordingTool{tool.name, optical_channel(tool), em_channels(tool)});
   }
   return info;
 }

@@ -57,7 +57,7 @@ struct RunSetup {
 /// The transform names `tools` are served under, relative to `reference_name` ("Tracker" or
 /// a tool): "<Tool>To<reference>" ("<Reference>ToTracker" for the reference tool itself,
 /// which the engine serves in the tracker's frame), cut to 20 characters.
-[[nodiscard]] std::vector<std::string> served_device_names(const std::vector<fusion::EngineTool>& tools,
+[[nodiscard]] std::vector<std::string> served_device_names(const std::vector<ToolDefinition>& tools,
                                                            const std::string& reference_name);
 
 /// The recording header of a session set up so (`utc_start_s` left to the caller).

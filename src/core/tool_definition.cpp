@@ -15,6 +15,18 @@ std::unexpected<Error> tool_error(const ToolDefinition& tool, const std::string&
 
 }  // namespace
 
+std::optional<std::uint32_t> optical_channel(const ToolDefinition& tool) {
+  if (!tool.optical) return std::nullopt;
+  return tool.optical->channel;
+}
+
+std::vector<std::uint32_t> em_channels(const ToolDefinition& tool) {
+  std::vector<std::uint32_t> out;
+  out.reserve(tool.sensors.size());
+  for (const ToolSensor& s : tool.sensors) out.push_back(s.channel);
+  return out;
+}
+
 Result<void> validate(const ToolDefinition& tool) {
   if (tool.name.empty()) return fail(ErrorCode::InvalidArgument, "a tool has an empty name");
   if (!tool.optical && tool.sensors.empty()) return tool_error(tool, "has neither an optical part nor an EM sensor");

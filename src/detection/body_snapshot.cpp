@@ -4,6 +4,17 @@
 
 namespace hybridtrack::detection {
 
+RigidBody rigid_body_of(const ToolDefinition& tool) {
+  RigidBody body;
+  body.name = tool.name;
+  for (const ToolSensor& s : tool.sensors) {
+    body.sensors.push_back(s.name);
+    body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
+    body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
+  }
+  return body;
+}
+
 Result<void> validate_position_count(const RigidBody& body) {
   const std::size_t n = body.p_sensor_in_body_mm.size();
   if (n == 0) {

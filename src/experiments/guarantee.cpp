@@ -92,7 +92,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
     auto session = simdevices::make_sim_session(*world);
     if (!session) return std::unexpected(session.error());
     if (tool_names.empty()) {
-      for (const fusion::EngineTool& t : session->tools) tool_names.push_back(t.name);
+      for (const ToolDefinition& t : session->tools) tool_names.push_back(t.name);
       for (ModeRun& r : runs) {
         r.tools.resize(tool_names.size());
         r.tools_occluded.resize(tool_names.size());

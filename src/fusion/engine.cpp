@@ -29,7 +29,7 @@ double measurement_time(const Sample& s, double latency_s) {
 
 }  // namespace
 
-Result<FusionEngine> FusionEngine::create(std::vector<EngineTool> tools, const field::Calibration& calibration,
+Result<FusionEngine> FusionEngine::create(std::vector<ToolDefinition> tools, const field::Calibration& calibration,
                                           const EngineOptions& options) {
   if (auto v = validate(options.fusion); !v) return std::unexpected(v.error().with_context("fusion"));
   for (const auto& [v, name] : {std::pair{options.optical_latency_s, "optical latency_s"},
@@ -52,25 +52,22 @@ Result<FusionEngine> FusionEngine::create(std::vector<EngineTool> tools, const f
   e.options_ = options;
   std::set<std::string> names;
   for (std::size_t t = 0; t < tools.size(); ++t) {
-    EngineTool& tool = tools[t];
+    const ToolDefinition& tool = tools[t];
     if (tool.name.empty() || !names.insert(tool.name).second) {
       return fail(ErrorCode::InvalidArgument, fmt::format("tool {}: name '{}' is empty or not unique", t, tool.name));
     }
-    if (tool.optical_id) {
-      if (*tool.optical_id >= kMaxSensorId || slot_of(e.optical_slot_of_id_, *tool.optical_id) != kNone) {
+    if (tool.optical) {
+      const std::uint32_t id = tool.optical->channel;
+      if (id >= kMaxSensorId || slot_of(e.optical_slot_of_id_, id) != kNone) {
         return fail(ErrorCode::InvalidArgument,
-                    fmt::format("tool '{}': optical id {} is used twice or >= {}", tool.name, *tool.optical_id,
-                                kMaxSensorId));
+                    fmt::format("tool '{}': optical id {} is used twice or >= {}", tool.name, id, kMaxSensorId));
       }
-      put(e.optical_slot_of_id_, *tool.optical_id, e.optical_tool_of_slot_.size());
+      put(e.optical_slot_of_id_, id, e.optical_tool_of_slot_.size());
       e.optical_tool_of_slot_.push_back(t);
     }
     e.em_first_slot_.push_back(e.inputs_.size());
-    if (tool.em_ids.size() != tool.body.sensors.size()) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("tool '{}': {} EM ids for {} sensors", tool.name,
-                                                          tool.em_ids.size(), tool.body.sensors.size()));
-    }
-    for (const std::uint32_t id : tool.em_ids) {
+    for (const ToolSensor& sensor : tool.sensors) {
+      const std::uint32_t id = sensor.channel;
       if (id >= kMaxSensorId || slot_of(e.em_slot_of_id_, id) != kNone) {
         return fail(ErrorCode::InvalidArgument,
                     fmt::format("tool '{}': EM id {} is used twice or >= {}", tool.name, id, kMaxSensorId));
@@ -78,14 +75,14 @@ Result<FusionEngine> FusionEngine::create(std::vector<EngineTool> tools, const f
       put(e.em_slot_of_id_, id, e.inputs_.size());
       e.inputs_.emplace_back();
     }
-    if (tool.body.sensors.empty()) {
+    if (tool.sensors.empty()) {
       e.measurers_.emplace_back(std::nullopt);
     } else {
-      auto m = EmToolMeasurer::create(tool.body, options.detectors);
+      auto m = EmToolMeasurer::create(detection::rigid_body_of(tool), options.detectors);
       if (!m) return std::unexpected(m.error().with_context(fmt::format("tool '{}'", tool.name)));
       e.measurers_.emplace_back(std::move(*m));
     }
-    if (!tool.optical_id && tool.body.sensors.empty()) {
+    if (!tool.optical && tool.sensors.empty()) {
       return fail(ErrorCode::InvalidArgument, fmt::format("tool '{}' has neither LEDs nor EM sensors", tool.name));
     }
     e.estimators_.emplace_back(static_cast<std::uint32_t>(t), options.fusion);
@@ -196,7 +193,7 @@ void FusionEngine::process_em() {
   }
   for (std::size_t t = 0; t < tools_.size(); ++t) {
     if (!measurers_[t]) continue;
-    const std::span<const EmSensorInput> sensors(inputs_.data() + em_first_slot_[t], tools_[t].em_ids.size());
+    const std::span<const EmSensorInput> sensors(inputs_.data() + em_first_slot_[t], tools_[t].sensors.size());
     estimators_[t].on_em(measurers_[t]->measure(em_.t_s, sensors));
   }
 }

@@ -35,18 +35,4 @@ detection::NoiseModel noise_model_of(const field::EmJitterLaw& law) {
   return n;
 }
 
-EngineTool engine_tool_of(const ToolDefinition& tool) {
-  EngineTool e;
-  e.name = tool.name;
-  if (tool.optical) e.optical_id = tool.optical->channel;
-  e.body.name = tool.name;
-  for (const ToolSensor& s : tool.sensors) {
-    e.body.sensors.push_back(s.name);
-    e.body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
-    e.body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
-    e.em_ids.push_back(s.channel);
-  }
-  return e;
-}
-
 }  // namespace hybridtrack::fusion

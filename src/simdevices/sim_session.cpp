@@ -29,20 +29,27 @@ Result<SimSession> make_sim_session(const sim::SimulatedWorld& world, std::span<
   for (std::size_t t = 0; t < scene.tools.size(); ++t) {
     const sim::ToolSpec& spec = scene.tools[t];
     if (!track.empty() && std::find(track.begin(), track.end(), spec.name) == track.end()) continue;
-    fusion::EngineTool tool;
+    // The scene's tool as a tool definition: its LED handle and its sensors' indices are the
+    // simulated devices' channels, its sensor offsets the scene's own (measured: exact).
+    ToolDefinition tool;
     tool.name = spec.name;
-    if (spec.optical) tool.optical_id = spec.optical->id();
-    tool.body.name = spec.name;
+    if (spec.optical) {
+      tool.optical = ToolOpticalPart{};
+      tool.optical->channel = spec.optical->id();
+    }
     for (std::size_t i = 0; i < world.em_sensors().size(); ++i) {
       const sim::EmSensorRef& ref = world.em_sensors()[i];
       if (ref.tool_index != t) continue;
       const sim::EmSensorSpec& s = spec.em_sensors[ref.sensor_in_tool];
-      tool.body.sensors.push_back(s.name);
-      tool.body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
-      tool.body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
-      tool.em_ids.push_back(static_cast<std::uint32_t>(i));
+      ToolSensor sensor;
+      sensor.name = s.name;
+      sensor.channel = static_cast<std::uint32_t>(i);
+      sensor.T_tool_sensor = s.T_tool_sensor;
+      sensor.measured = true;
+      sensor.provenance = "the simulated scene";
+      tool.sensors.push_back(std::move(sensor));
     }
-    if (!tool.optical_id && tool.em_ids.empty()) continue;  // nothing tracks it
+    if (!tool.optical && tool.sensors.empty()) continue;  // nothing tracks it
     session.tools.push_back(std::move(tool));
     session.scene_tool.push_back(t);
   }

@@ -31,19 +31,28 @@ const Pose kOptStylus = kOptEm * kEmStylus;
 const Pose kOptReference =
     make_pose(axis_angle(-0.6, Eigen::Vector3d(0.0, 0.3, 1.0)), Eigen::Vector3d(-80.0, 40.0, 1100.0));
 
-std::vector<EngineTool> two_tools() {
-  EngineTool stylus;
-  stylus.name = "Stylus";
-  stylus.optical_id = 5;
-  stylus.body.name = "Stylus";
-  stylus.body.sensors = {"s1", "s2", "s3"};
-  stylus.body.p_sensor_in_body_mm = kLayout;
-  stylus.body.q_body_sensor.assign(3, Eigen::Quaterniond::Identity());
-  stylus.em_ids = {0, 1, 2};
-  EngineTool reference;
-  reference.name = "Reference";
-  reference.optical_id = 7;
-  return {stylus, reference};
+/// A tool with an optical channel (none: `optical` < 0) and EM sensors at `layout` on `channels`.
+ToolDefinition tool_of(const std::string& name, int optical, const std::vector<Eigen::Vector3d>& layout = {},
+                       const std::vector<std::uint32_t>& channels = {}) {
+  ToolDefinition t;
+  t.name = name;
+  if (optical >= 0) {
+    t.optical = ToolOpticalPart{};
+    t.optical->channel = static_cast<std::uint32_t>(optical);
+  }
+  for (std::size_t i = 0; i < channels.size(); ++i) {
+    ToolSensor s;
+    s.name = "s" + std::to_string(i + 1);
+    s.channel = channels[i];
+    s.T_tool_sensor = *Pose::from_quaternion(Eigen::Quaterniond::Identity(), layout[i]);
+    s.measured = true;
+    t.sensors.push_back(s);
+  }
+  return t;
+}
+
+std::vector<ToolDefinition> two_tools() {
+  return {tool_of("Stylus", 5, kLayout, {0, 1, 2}), tool_of("Reference", 7)};
 }
 
 field::Calibration registration_only() {
@@ -285,7 +294,7 @@ TEST(FusionEngine, PosesCanBeServedRelativeToAReferenceTool) {
 }
 
 TEST(FusionEngine, CreateNamesTheToolThatIsWrong) {
-  const auto error_of = [](std::vector<EngineTool> tools, const EngineOptions& o = engine_options()) {
+  const auto error_of = [](std::vector<ToolDefinition> tools, const EngineOptions& o = engine_options()) {
     auto e = FusionEngine::create(std::move(tools), registration_only(), o);
     return e ? std::string() : e.error().message;
   };
@@ -298,29 +307,21 @@ TEST(FusionEngine, CreateNamesTheToolThatIsWrong) {
   EXPECT_NE(m.find("not unique"), std::string::npos) << m;
 
   tools = two_tools();
-  tools[1].optical_id = 5;
+  tools[1].optical->channel = 5;
   m = error_of(tools);
   EXPECT_NE(m.find("tool 'Reference'"), std::string::npos) << m;
   EXPECT_NE(m.find("optical id 5"), std::string::npos) << m;
 
   tools = two_tools();
-  tools[1].body = tools[0].body;
-  tools[1].body.name = "Reference";
-  tools[1].em_ids = {3, 2, 4};
+  tools[1] = tool_of("Reference", 7, kLayout, {3, 2, 4});
   m = error_of(tools);
   EXPECT_NE(m.find("tool 'Reference'"), std::string::npos) << m;
   EXPECT_NE(m.find("EM id 2"), std::string::npos) << m;
 
   tools = two_tools();
-  tools[1].optical_id.reset();
+  tools[1].optical.reset();
   m = error_of(tools);
   EXPECT_NE(m.find("'Reference' has neither LEDs nor EM sensors"), std::string::npos) << m;
-
-  tools = two_tools();
-  tools[0].em_ids = {0, 1};
-  m = error_of(tools);
-  EXPECT_NE(m.find("tool 'Stylus'"), std::string::npos) << m;
-  EXPECT_NE(m.find("2 EM ids for 3 sensors"), std::string::npos) << m;
 
   EXPECT_NE(error_of({}).find("no tools"), std::string::npos);
   EngineOptions o = engine_options();

@@ -21,7 +21,13 @@ FusionEngine optical_only_engine() {
   EngineOptions o;
   o.optical_device = kOptical;
   o.em_device = kEm;
-  std::vector<EngineTool> tools{EngineTool{"Stylus", 5, {}, {}}, EngineTool{"Reference", 7, {}, {}}};
+  std::vector<ToolDefinition> tools(2);
+  tools[0].name = "Stylus";
+  tools[1].name = "Reference";
+  for (std::size_t k = 0; k < 2; ++k) {
+    tools[k].optical = ToolOpticalPart{};
+    tools[k].optical->channel = k == 0 ? 5 : 7;
+  }
   auto e = FusionEngine::create(tools, field::Calibration{}, o);
   EXPECT_TRUE(e) << e.error().message;
   return std::move(*e);

@@ -66,6 +66,11 @@ struct ToolDefinition {
   [[nodiscard]] bool has_em() const { return !sensors.empty(); }
 };
 
+/// The optical channel of `tool`; none without an optical part.
+[[nodiscard]] std::optional<std::uint32_t> optical_channel(const ToolDefinition& tool);
+/// The EM channels of `tool`'s sensors, in sensor order.
+[[nodiscard]] std::vector<std::uint32_t> em_channels(const ToolDefinition& tool);
+
 /// Checks a tool: a non-empty name, an optical part or a sensor, unique non-empty sensor
 /// names and channels, dof 5 or 6, finite marker and tip positions, a positive error limit.
 /// The message names the tool and the field ("tool 'Stylus': sensors[1].channel 2 is used

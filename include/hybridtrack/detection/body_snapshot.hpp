@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "hybridtrack/core/error.hpp"
+#include "hybridtrack/core/tool_definition.hpp"
 #include "hybridtrack/core/pose.hpp"
 
 namespace hybridtrack::detection {
@@ -27,6 +28,10 @@ struct RigidBody {
   /// Each sensor's orientation in the body frame (R_body_sensor); empty when unknown.
   std::vector<Eigen::Quaterniond> q_body_sensor;
 };
+
+/// A tool's EM sensors as the rigid body the detectors check: the tool's name, its sensors'
+/// names, positions and orientations in the tool frame (T_tool_sensor), in sensor order.
+[[nodiscard]] RigidBody rigid_body_of(const ToolDefinition& tool);
 
 /// Checks that `body` gives one position per sensor name and at least one; the message
 /// names the body and the counts. (Detectors add their own needs: finite positions, a

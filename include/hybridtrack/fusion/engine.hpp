@@ -22,6 +22,7 @@
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/sample.hpp"
+#include "hybridtrack/core/tool_definition.hpp"
 #include "hybridtrack/detection/body_snapshot.hpp"
 #include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/field/calibration.hpp"
@@ -31,16 +32,6 @@
 #include "hybridtrack/fusion/tool_pose.hpp"
 
 namespace hybridtrack::fusion {
-
-/// One tool of the session.
-struct EngineTool {
-  std::string name;                         ///< PLUS style ("Stylus")
-  std::optional<std::uint32_t> optical_id;  ///< its sensor_id in the optical device's samples; none: no LEDs
-  /// Its EM sensors: layout in the tool frame (positions and orientations, T_tool_sensor);
-  /// no sensors: no EM.
-  detection::RigidBody body;
-  std::vector<std::uint32_t> em_ids;  ///< per body sensor, its sensor_id in the EM device's samples
-};
 
 /// Settings of the engine.
 struct EngineOptions {
@@ -78,10 +69,11 @@ struct EngineStats {
 /// The fusion state of one session (see the file comment).
 class FusionEngine {
  public:
-  /// Checks the tools (unique names, ids, sensor layouts, detectors that can be built), the
+  /// Checks the tools (unique names; their optical channel and their EM sensors' channels are
+  /// the sensor ids of the devices' samples; sensor layouts; detectors that can be built), the
   /// options and the calibration; the message names what is wrong.
-  [[nodiscard]] static Result<FusionEngine> create(std::vector<EngineTool> tools, const field::Calibration& calibration,
-                                                   const EngineOptions& options);
+  [[nodiscard]] static Result<FusionEngine> create(std::vector<ToolDefinition> tools,
+                                                   const field::Calibration& calibration, const EngineOptions& options);
 
   /// Feeds one sample. When it completes a frame (or starts a new one of its device), the
   /// poses served for it, one per tool in tool order; otherwise empty. The span stays valid
@@ -90,7 +82,7 @@ class FusionEngine {
   /// Completes the pending frames (end of stream); their poses, as `push`.
   [[nodiscard]] std::span<const ToolPose> flush();
 
-  [[nodiscard]] const std::vector<EngineTool>& tools() const { return tools_; }
+  [[nodiscard]] const std::vector<ToolDefinition>& tools() const { return tools_; }
   [[nodiscard]] const ToolEstimator& estimator(std::size_t tool) const { return estimators_[tool]; }
   [[nodiscard]] const EngineStats& stats() const { return stats_; }
   [[nodiscard]] const EngineOptions& options() const { return options_; }
@@ -112,7 +104,7 @@ class FusionEngine {
   std::span<const ToolPose> serve();
   std::span<const ToolPose> complete(Frame& frame, bool optical);
 
-  std::vector<EngineTool> tools_;
+  std::vector<ToolDefinition> tools_;
   EngineOptions options_;
   std::unique_ptr<field::EmCorrector> corrector_;
   std::vector<ToolEstimator> estimators_;

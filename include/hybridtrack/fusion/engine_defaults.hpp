@@ -10,7 +10,6 @@
 ///  - arbitration (the paper, Fig. 1): its two-sensor check (eq. 4) at a fixed 1 mm threshold.
 /// Device ids: the optical tracker 0, the EM tracker 1; latencies 0 (set them after).
 
-#include "hybridtrack/core/tool_definition.hpp"
 #include "hybridtrack/detection/noise_model.hpp"
 #include "hybridtrack/field/calibration.hpp"
 #include "hybridtrack/fusion/engine.hpp"
@@ -24,9 +23,5 @@ namespace hybridtrack::fusion {
 
 /// The detectors' noise model of a calibration's jitter law (the same law, field by field).
 [[nodiscard]] detection::NoiseModel noise_model_of(const field::EmJitterLaw& law);
-
-/// The engine's view of a tool definition: its optical channel as optical id, its sensors'
-/// channels as EM ids, their T_tool_sensor as the rigid body the detectors check.
-[[nodiscard]] EngineTool engine_tool_of(const ToolDefinition& tool);
 
 }  // namespace hybridtrack::fusion

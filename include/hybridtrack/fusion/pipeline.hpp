@@ -64,7 +64,7 @@ class Pipeline {
   /// The newest pose of every tool (tool order; default ToolPoses before the first).
   [[nodiscard]] std::vector<ToolPose> latest() const;
   [[nodiscard]] PipelineStats stats() const;
-  [[nodiscard]] const std::vector<EngineTool>& tools() const { return tools_; }
+  [[nodiscard]] const std::vector<ToolDefinition>& tools() const { return tools_; }
 
  private:
   struct Entry {
@@ -75,7 +75,7 @@ class Pipeline {
   void publish(std::span<const ToolPose> poses, std::chrono::steady_clock::time_point pushed);
 
   FusionEngine engine_;
-  std::vector<EngineTool> tools_;
+  std::vector<ToolDefinition> tools_;
   BoundedQueue<Entry> queue_;
   Sink sink_;
   SampleTap tap_;

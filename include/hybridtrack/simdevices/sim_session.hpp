@@ -19,7 +19,7 @@ namespace hybridtrack::simdevices {
 
 /// The engine's tools of a world and where each is in the scene.
 struct SimSession {
-  std::vector<fusion::EngineTool> tools;
+  std::vector<ToolDefinition> tools;
   std::vector<std::size_t> scene_tool;  ///< per engine tool: index into `Scene::tools`
 };
 
