@@ -170,6 +170,25 @@ int run_collect(const CollectArgs& a) {
   if (view == "auto") view = ::isatty(STDOUT_FILENO) ? "live" : "lines";
   std::vector<Sample> batch, optical_batch, em_batch;
   std::size_t optical_count = 0, em_count = 0;
+  // The samples the devices delivered since the last call: into the collector and the files
+  // (false when a write failed).
+  const auto drain = [&] {
+    {
+      std::lock_guard lock(inbox_mutex);
+      batch.swap(inbox);
+    }
+    optical_batch.clear();
+    em_batch.clear();
+    for (Sample& s : batch) {
+      collector->push(s);
+      s.time.device_s = s.time.host_s;  // the files hold the session clock, shared by both devices
+      (s.source == Source::Em ? em_batch : optical_batch).push_back(s);
+    }
+    batch.clear();
+    optical_count += optical_batch.size();
+    em_count += em_batch.size();
+    return optical_file.append(optical_batch) && em_file.append(em_batch);
+  };
   bool write_failed = false;
   auto next_view = std::chrono::steady_clock::now();
   auto next_flush = next_view;
@@ -192,21 +211,7 @@ int run_collect(const CollectArgs& a) {
   };
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    {
-      std::lock_guard lock(inbox_mutex);
-      batch.swap(inbox);
-    }
-    optical_batch.clear();
-    em_batch.clear();
-    for (Sample& s : batch) {
-      collector->push(s);
-      s.time.device_s = s.time.host_s;  // the files hold the session clock, shared by both devices
-      (s.source == Source::Em ? em_batch : optical_batch).push_back(s);
-    }
-    batch.clear();
-    optical_count += optical_batch.size();
-    em_count += em_batch.size();
-    if (!optical_file.append(optical_batch) || !em_file.append(em_batch)) write_failed = true;
+    if (!drain()) write_failed = true;
     const auto now = std::chrono::steady_clock::now();
     if (now >= next_flush) {
       if (!optical_file.flush() || !em_file.flush()) write_failed = true;
@@ -237,21 +242,8 @@ int run_collect(const CollectArgs& a) {
   }
   for (auto& r : runners) r->stop();
   stop_signal.reset();
-  {
-    std::lock_guard lock(inbox_mutex);
-    batch.swap(inbox);
-  }
-  optical_batch.clear();
-  em_batch.clear();
-  for (Sample& s : batch) {
-    collector->push(s);
-    s.time.device_s = s.time.host_s;
-    (s.source == Source::Em ? em_batch : optical_batch).push_back(s);
-  }
-  optical_count += optical_batch.size();
-  em_count += em_batch.size();
+  bool files_ok = drain();
   collector->finish();
-  bool files_ok = optical_file.append(optical_batch) && em_file.append(em_batch);
   files_ok = optical_file.close() && files_ok;
   files_ok = em_file.close() && files_ok;
   const std::vector<session::DwellRecord>& records = collector->records();

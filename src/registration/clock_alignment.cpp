@@ -7,30 +7,12 @@
 #include <vector>
 
 #include "hybridtrack/core/numbers.hpp"
+#include "speed_series.hpp"
 
 namespace hybridtrack::registration {
 namespace {
 
 constexpr std::size_t kMinClockSegments = 3;
-
-Result<void> check_clock_series(const char* name, std::span<const double> t, std::span<const Eigen::Vector3d> p) {
-  if (t.size() != p.size()) {
-    return fail(ErrorCode::InvalidArgument,
-                fmt::format("{} series has {} times but {} positions", name, t.size(), p.size()));
-  }
-  if (t.size() < 2) return fail(ErrorCode::InvalidArgument, fmt::format("{} series has fewer than 2 samples", name));
-  for (std::size_t i = 0; i < t.size(); ++i) {
-    if (!std::isfinite(t[i]) || !p[i].allFinite()) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("{} series: sample {} is not finite", name, i));
-    }
-    if (i > 0 && !(t[i] > t[i - 1])) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("{} series: time {} s at sample {} does not increase "
-                                                          "(previous {} s)",
-                                                          name, t[i], i, t[i - 1]));
-    }
-  }
-  return {};
-}
 
 Result<void> check_clock_options(const ClockAlignmentOptions& o) {
   const auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
@@ -80,43 +62,13 @@ Result<void> check_clock_options(const ClockAlignmentOptions& o) {
 std::vector<double> grid_speeds(std::span<const double> t, std::span<const Eigen::Vector3d> p, double step,
                                 double window_s, double max_gap_s) {
   const auto count = static_cast<std::size_t>(std::floor((t.back() - t.front()) / step)) + 1;
-  std::vector<Eigen::Vector3d> q(count, Eigen::Vector3d::Constant(kNaN));
-  std::size_t j = 0;
-  for (std::size_t k = 0; k < count; ++k) {
-    const double tau = t.front() + static_cast<double>(k) * step;
-    while (j + 2 < t.size() && t[j + 1] <= tau) ++j;
-    const double gap = t[j + 1] - t[j];
-    if (gap > max_gap_s || tau > t[j + 1]) continue;
-    const double s = std::clamp((tau - t[j]) / gap, 0.0, 1.0);
-    q[k] = (1.0 - s) * p[j] + s * p[j + 1];
-  }
   const std::size_t h = std::max<std::size_t>(1, static_cast<std::size_t>(std::llround(0.5 * window_s / step)));
-  std::vector<double> v(count, kNaN);
-  for (std::size_t k = h; k + h < count; ++k) {
-    const Eigen::Vector3d d = q[k + h] - q[k - h];
-    if (d.allFinite()) v[k] = d.norm() / (2.0 * static_cast<double>(h) * step);
-  }
-  return v;
+  return detail::speeds(detail::resample(t, p, t.front(), step, count, max_gap_s), h, step);
 }
 
-struct SpeedSpread {
-  double sd = 0.0;
-  std::size_t valid = 0;
-};
+using SpeedSpread = detail::Spread;
 
-SpeedSpread speed_spread(const std::vector<double>& v) {
-  double n = 0.0, sum = 0.0, sum2 = 0.0;
-  for (const double x : v) {
-    if (std::isnan(x)) continue;
-    n += 1.0;
-    sum += x;
-    sum2 += x * x;
-  }
-  SpeedSpread s;
-  s.valid = static_cast<std::size_t>(n);
-  if (n >= 2.0) s.sd = std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0)));
-  return s;
-}
+SpeedSpread speed_spread(const std::vector<double>& v) { return detail::spread_of(v); }
 
 /// Normalised cross-correlation of ref[k] with mov[k + d] over the points both have; -Inf
 /// with fewer than `min_points` or no variation.
@@ -207,8 +159,8 @@ Result<ClockAlignmentReport> align_clocks(std::span<const double> reference_t_s,
                                           std::span<const Eigen::Vector3d> moving_p_mm,
                                           const ClockAlignmentOptions& o) {
   if (auto r = check_clock_options(o); !r) return std::unexpected(r.error());
-  if (auto r = check_clock_series("reference", reference_t_s, reference_p_mm); !r) return std::unexpected(r.error());
-  if (auto r = check_clock_series("moving", moving_t_s, moving_p_mm); !r) return std::unexpected(r.error());
+  if (auto r = detail::check_series("reference", reference_t_s, reference_p_mm); !r) return std::unexpected(r.error());
+  if (auto r = detail::check_series("moving", moving_t_s, moving_p_mm); !r) return std::unexpected(r.error());
 
   ClockAlignmentReport report;
   report.min_speed_sd_mm_s = o.refine.min_speed_sd_mm_s;

@@ -9,72 +9,16 @@
 #include <vector>
 
 #include "hybridtrack/core/numbers.hpp"
+#include "speed_series.hpp"
 
 namespace hybridtrack::registration {
 namespace {
 
-Result<void> check_series(const char* name, std::span<const double> t, std::span<const Eigen::Vector3d> p) {
-  if (t.size() != p.size()) {
-    return fail(ErrorCode::InvalidArgument,
-                fmt::format("{} series has {} times but {} positions", name, t.size(), p.size()));
-  }
-  if (t.size() < 2) return fail(ErrorCode::InvalidArgument, fmt::format("{} series has fewer than 2 samples", name));
-  for (std::size_t i = 0; i < t.size(); ++i) {
-    if (!std::isfinite(t[i]) || !p[i].allFinite()) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("{} series: sample {} is not finite", name, i));
-    }
-    if (i > 0 && !(t[i] > t[i - 1])) {
-      return fail(
-          ErrorCode::InvalidArgument,
-          fmt::format("{} series: time {} s at sample {} does not increase (previous {} s)", name, t[i], i, t[i - 1]));
-    }
-  }
-  return {};
-}
+using detail::check_series;
+using detail::resample;
+using detail::speeds;
 
-/// Positions on the grid t0 + k step, k < count; NaN where the series has no sample within
-/// max_gap_s on both sides.
-std::vector<Eigen::Vector3d> resample(std::span<const double> t, std::span<const Eigen::Vector3d> p, double t0,
-                                      double step, std::size_t count, double max_gap_s) {
-  std::vector<Eigen::Vector3d> out(count, Eigen::Vector3d::Constant(kNaN));
-  std::size_t j = 0;  // t[j] <= tau < t[j + 1], advanced monotonically
-  for (std::size_t k = 0; k < count; ++k) {
-    const double tau = t0 + static_cast<double>(k) * step;
-    if (tau < t.front() || tau > t.back()) continue;
-    while (j + 1 < t.size() && t[j + 1] <= tau) ++j;
-    if (j + 1 >= t.size()) {
-      if (tau == t.back()) out[k] = p.back();
-      continue;
-    }
-    const double gap = t[j + 1] - t[j];
-    if (gap > max_gap_s) continue;
-    const double s = (tau - t[j]) / gap;
-    out[k] = (1.0 - s) * p[j] + s * p[j + 1];
-  }
-  return out;
-}
-
-/// Speeds |p[k + h] - p[k - h]| / (2 h step) on the same grid; NaN where either end is missing.
-std::vector<double> speeds(const std::vector<Eigen::Vector3d>& p, std::size_t h, double step) {
-  std::vector<double> v(p.size(), kNaN);
-  for (std::size_t k = h; k + h < p.size(); ++k) {
-    const Eigen::Vector3d d = p[k + h] - p[k - h];
-    if (d.allFinite()) v[k] = d.norm() / (2.0 * static_cast<double>(h) * step);
-  }
-  return v;
-}
-
-double standard_deviation(const std::vector<double>& v) {
-  double n = 0.0, sum = 0.0, sum2 = 0.0;
-  for (const double x : v) {
-    if (std::isnan(x)) continue;
-    n += 1.0;
-    sum += x;
-    sum2 += x * x;
-  }
-  if (n < 2.0) return 0.0;
-  return std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0)));
-}
+double standard_deviation(const std::vector<double>& v) { return detail::spread_of(v).sd; }
 
 }  // namespace
 
