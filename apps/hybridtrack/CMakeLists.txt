@@ -15,6 +15,7 @@ add_executable(hybridtrack
   experiment_plots.cpp
   experiment_runner.cpp
   cmd_detect_recording.cpp
+  derived_config.cpp
   detect_report.cpp
   cmd_evaluate.cpp
   cmd_handeye.cpp

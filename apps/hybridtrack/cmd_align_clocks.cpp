@@ -11,15 +11,14 @@
 
 #include <algorithm>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "commands.hpp"
-#include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/registration/clock_alignment.hpp"
 #include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/session/replay_samples.hpp"
+#include "derived_config.hpp"
 #include "run_setup.hpp"
 
 namespace hybridtrack::app {
@@ -100,34 +99,15 @@ int run_align_clocks(const AlignArgs& a) {
              "devices.em.time_offset_s = {:.6f}\n",
              best->offset_s, best->uncertainty_s, best_tool, time_offset_s);
   if (!a.out.empty()) {
-    auto text = io::read_text_file(a.config);
-    if (!text) {
-      fmt::print(stderr, "error: {}\n", text.error().message);
-      return kExitInputError;
-    }
-    toml::table root;
-    try {
-      root = toml::parse(*text, a.config);
-    } catch (const toml::parse_error& e) {
-      fmt::print(stderr, "error: {}: {}\n", a.config, e.description());
-      return kExitInputError;
-    }
-    root["devices"]["em"].as_table()->insert_or_assign("time_offset_s", time_offset_s);
-    // Input paths relative to the new file's folder would move: write them absolute.
-    for (const char* role : {"optical", "em"}) {
-      toml::table* d = root["devices"][role].as_table();
-      d->insert_or_assign("file", std::string(role[0] == 'o' ? config.optical.file : config.em.file));
-    }
-    toml::array files;
-    for (const std::string& f : config.tools.files) files.push_back(f);
-    if (!root["tools"].is_table()) root.insert("tools", toml::table{});
-    root["tools"].as_table()->insert_or_assign("files", std::move(files));
-    if (!config.calibration.file.empty()) root["calibration"].as_table()->insert_or_assign("file", config.calibration.file);
-    std::ostringstream os;
-    os << "# Written by hybridtrack align-clocks from " << a.config << ": devices.em.time_offset_s measured ("
-       << fmt::format("sd {:.4f} s", best->uncertainty_s) << ").\n"
-       << toml::toml_formatter(root) << "\n";
-    if (auto w = io::write_text_file_atomic(a.out, os.str()); !w) {
+    const auto set_offset = [time_offset_s](toml::table& root) {
+      root["devices"]["em"].as_table()->insert_or_assign("time_offset_s", time_offset_s);
+    };
+    if (auto w = write_derived_config(a.config, a.out,
+                                      fmt::format("Written by hybridtrack align-clocks from {}: devices.em.time_offset_s "
+                                                  "measured (sd {:.4f} s).",
+                                                  a.config, best->uncertainty_s),
+                                      set_offset);
+        !w) {
       fmt::print(stderr, "error: {}\n", w.error().message);
       return kExitInputError;
     }

@@ -22,7 +22,6 @@
 #include <filesystem>
 #include <map>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -41,6 +40,7 @@
 #include "hybridtrack/registration/hand_eye.hpp"
 #include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/session/dwell_records_csv.hpp"
+#include "derived_config.hpp"
 #include "json_output.hpp"
 
 namespace hybridtrack::app {
@@ -71,43 +71,22 @@ struct CellCheck {
   double max_mm = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// DIR/run.toml: the collection's configuration with its relative input paths made absolute,
-/// and tools.files and calibration.file pointing at what this command wrote.
+/// DIR/run.toml: the collection's configuration with tools.files and calibration.file
+/// pointing at what this command wrote (paths relative to DIR).
 Result<void> write_session_config(const std::string& config_path, const std::filesystem::path& dir,
                                   toml::array tool_files) {
   if (config_path.empty()) return fail(ErrorCode::NotFound, "collect.json names no configuration");
-  auto text = io::read_text_file(config_path);
-  if (!text) return std::unexpected(text.error());
-  toml::table root;
-  try {
-    root = toml::parse(*text, config_path);
-  } catch (const toml::parse_error& e) {
-    return fail(ErrorCode::Parse, fmt::format("{}: {}", config_path, e.description()));
-  }
-  const std::filesystem::path base = std::filesystem::path(config_path).parent_path();
-  const auto absolute = [&base](toml::node* node) {
-    if (node == nullptr) return;
-    if (auto* s = node->as_string(); s != nullptr && std::filesystem::path(s->get()).is_relative()) {
-      *s = (base / s->get()).lexically_normal().string();
-    }
-  };
-  for (const char* role : {"optical", "em"}) {
-    if (toml::table* device = root["devices"][role].as_table()) {
-      absolute(device->get("file"));
-      if (toml::array* roms = device->get_as<toml::array>("tool_files")) {
-        for (toml::node& rom : *roms) absolute(&rom);
-      }
-    }
-  }
-  if (!root["tools"].is_table()) root.insert("tools", toml::table{});
-  root["tools"].as_table()->insert_or_assign("files", std::move(tool_files));
-  if (!root["calibration"].is_table()) root.insert("calibration", toml::table{});
-  root["calibration"].as_table()->insert_or_assign("file", "calibration.json");
-  std::ostringstream os;
-  os << "# Written by hybridtrack calibrate-session from " << config_path
-     << ": the same devices, with the tool files and the calibration it measured (paths relative to this file).\n"
-     << toml::toml_formatter(root) << "\n";
-  return io::write_text_file_atomic(dir / "run.toml", os.str());
+  return write_derived_config(
+      config_path, dir / "run.toml",
+      fmt::format("Written by hybridtrack calibrate-session from {}: the same devices, with the tool files and the "
+                  "calibration it measured (paths relative to this file).",
+                  config_path),
+      [&tool_files](toml::table& root) {
+        if (!root["tools"].is_table()) root.insert("tools", toml::table{});
+        root["tools"].as_table()->insert_or_assign("files", std::move(tool_files));
+        if (!root["calibration"].is_table()) root.insert("calibration", toml::table{});
+        root["calibration"].as_table()->insert_or_assign("file", "calibration.json");
+      });
 }
 
 int fail_with(const std::string& what) {

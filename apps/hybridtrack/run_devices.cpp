@@ -60,9 +60,6 @@ devices::FobHemisphere fob_hemisphere(const std::string& name) {
   return H::Forward;
 }
 
-/// Channels a hardware device may report (FBB addresses 1-14; NDI handles: at most a few dozen).
-constexpr std::size_t kMaxChannels = 64;
-
 /// The ROM files of the tools with one, in optical channel order. The NDI tracker numbers
 /// loaded tools in load order, so their channels must be 1, 2, ... in that order.
 std::expected<std::vector<std::string>, std::string> rom_files_of(const std::vector<ToolDefinition>& tools) {
@@ -91,12 +88,11 @@ int config_error(const std::string& role, const std::string& what) {
 }  // namespace
 
 Sample RunDevice::to_engine(const Sample& s) const {
-  if (engine_ids.empty()) return s;
+  if (!channels_by_report_order) return s;
   Sample out = s;
   const std::span<const std::uint32_t> ids = tracker->sensor_ids();
   const auto it = std::find(ids.begin(), ids.end(), s.sensor_id);
-  const auto k = static_cast<std::size_t>(it - ids.begin());
-  out.sensor_id = it != ids.end() && k < engine_ids.size() ? engine_ids[k] : kUnknownSensor;
+  out.sensor_id = it != ids.end() ? static_cast<std::uint32_t>(it - ids.begin()) + 1 : kUnknownSensor;
   return out;
 }
 
@@ -190,8 +186,7 @@ std::expected<RunDevices, int> make_run_devices(RunSetup& setup, const std::func
       out.all_simulated = false;
       out.hardware = true;
       // The device's k-th sensor (its report order) is channel k + 1 of the tool files.
-      d.engine_ids.resize(kMaxChannels);
-      for (std::size_t k = 0; k < kMaxChannels; ++k) d.engine_ids[k] = static_cast<std::uint32_t>(k + 1);
+      d.channels_by_report_order = true;
       if (c.driver == "fob") {
         t.name = fmt::format("{}: fob {}", role, c.port);
         devices::FobTrackerOptions f;

@@ -1,12 +1,12 @@
 #pragma once
 // The devices of a `hybridtrack run` as `devices::Tracker`s, from the [devices.optical] and
 // [devices.em] sections: the scenario's simulated devices ("sim"), a Flock of Birds ("fob"),
-// an NDI Polaris / Aurora / Vega ("ndi"), or a device of a session recording ("replay").
+// an NDI Polaris / Aurora / Vega ("ndi"), or a replayed recording ("replay").
 //
 // Every tracker stamps its samples on one session clock (s from the run's start, times the
 // speed for simulated and replayed devices), so the fusion aligns them. A hardware device's
-// sensors, in the order it reports them, are the scenario's sensors of its kind in scenario
-// order (`session::DeviceConfig`); `RunDevice::engine_id` maps them.
+// k-th sensor, in the order it reports them, is channel k + 1 of the tool files
+// (`RunDevice::to_engine`); simulated and replayed devices keep their samples' ids.
 #include <cstdint>
 #include <expected>
 #include <functional>
@@ -26,10 +26,12 @@ struct RunDevice {
   std::string role;    ///< "optical" or "em"
   std::string driver;  ///< "sim", "fob", "ndi", "replay"
   std::unique_ptr<devices::Tracker> tracker;
-  /// Engine sensor id of the device's k-th sensor (its `sensor_ids()` order); hardware only.
-  std::vector<std::uint32_t> engine_ids;
-  /// The sample with its sensor id turned into the engine's (hardware), or as it is (sim,
-  /// replay: their ids are the scenario's already). Unknown sensors get an id no tool has.
+  /// Hardware: the samples' sensor ids become channels, the device's k-th sensor (its
+  /// `sensor_ids()` order) channel k + 1.
+  bool channels_by_report_order = false;
+  /// The sample with its sensor id as the tool files' channel (hardware), or as it is (sim,
+  /// replay: their ids are the channels already). A sensor the device does not list gets an
+  /// id no tool has.
   [[nodiscard]] Sample to_engine(const Sample& s) const;
   /// A one-line description: "em: fob /dev/pts/3 (3 birds, position/quaternion, 36 in)".
   std::string description;

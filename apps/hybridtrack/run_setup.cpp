@@ -32,21 +32,10 @@ Result<void> apply_config(const session::RunConfig& c, const std::vector<ToolDef
                           fusion::EngineOptions& o) {
   if (c.optical.latency_s) o.optical_latency_s = *c.optical.latency_s;
   if (c.em.latency_s) o.em_latency_s = *c.em.latency_s;
-  const session::FusionConfig& f = c.fusion;
-  if (f.reference != "optical") {
-    std::size_t r = 0;
-    while (r < tools.size() && tools[r].name != f.reference) ++r;
-    if (r == tools.size()) {
-      return fail(
-          ErrorCode::InvalidArgument,
-          fmt::format("fusion.reference: '{}' is not a tracked tool (use \"optical\" or a tool name)", f.reference));
-    }
-    if (!tools[r].has_optical()) {
-      return fail(ErrorCode::InvalidArgument, fmt::format("fusion.reference: '{}' has no LEDs", f.reference));
-    }
-    o.reference_tool = r;
-  }
-  return apply_fusion_config(f, o);
+  auto reference = session::reference_tool_index(c.fusion, tools);
+  if (!reference) return std::unexpected(reference.error());
+  o.reference_tool = *reference;
+  return apply_fusion_config(c.fusion, o);
 }
 
 /// A run on the user's devices: everything from the tool and calibration files.

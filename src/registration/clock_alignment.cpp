@@ -74,26 +74,9 @@ SpeedSpread speed_spread(const std::vector<double>& v) { return detail::spread_o
 /// with fewer than `min_points` or no variation.
 double shifted_ncc(const std::vector<double>& ref, const std::vector<double>& mov, long long d,
                    std::size_t min_points) {
-  const auto n_ref = static_cast<long long>(ref.size());
-  const auto n_mov = static_cast<long long>(mov.size());
-  const long long k0 = std::max(0LL, -d);
-  const long long k1 = std::min(n_ref, n_mov - d);
-  double n = 0.0, sx = 0.0, sy = 0.0, sxx = 0.0, syy = 0.0, sxy = 0.0;
-  for (long long k = k0; k < k1; ++k) {
-    const double x = ref[static_cast<std::size_t>(k)];
-    const double y = mov[static_cast<std::size_t>(k + d)];
-    if (std::isnan(x) || std::isnan(y)) continue;
-    n += 1.0;
-    sx += x;
-    sy += y;
-    sxx += x * x;
-    syy += y * y;
-    sxy += x * y;
-  }
-  if (n < static_cast<double>(min_points) || n < 3.0) return -kInf;
-  const double vx = n * sxx - sx * sx, vy = n * syy - sy * sy;
-  if (!(vx > 0.0 && vy > 0.0)) return -kInf;
-  return (n * sxy - sx * sy) / std::sqrt(vx * vy);
+  const detail::ShiftedCorrelation c = detail::shifted_correlation(ref, mov, d);
+  if (c.points < min_points || c.points < 3) return -kInf;
+  return c.ncc;
 }
 
 /// Offsets refined on `segments` disjoint parts of the overlap (reference clock), each

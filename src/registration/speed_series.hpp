@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -89,6 +90,37 @@ inline Spread spread_of(const std::vector<double>& v) {
   s.valid = static_cast<std::size_t>(n);
   if (n >= 2.0) s.sd = std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0)));
   return s;
+}
+
+/// The normalised cross-correlation of ref[k] with mov[k + d] over the k where both are
+/// finite, and how many such points there are; `ncc` is -Inf without variation in either.
+struct ShiftedCorrelation {
+  double ncc = -std::numeric_limits<double>::infinity();
+  std::size_t points = 0;
+};
+inline ShiftedCorrelation shifted_correlation(const std::vector<double>& ref, const std::vector<double>& mov,
+                                              long long d) {
+  const auto n_ref = static_cast<long long>(ref.size());
+  const auto n_mov = static_cast<long long>(mov.size());
+  const long long k0 = std::max(0LL, -d);
+  const long long k1 = std::min(n_ref, n_mov - d);
+  double n = 0.0, sx = 0.0, sy = 0.0, sxx = 0.0, syy = 0.0, sxy = 0.0;
+  for (long long k = k0; k < k1; ++k) {
+    const double x = ref[static_cast<std::size_t>(k)];
+    const double y = mov[static_cast<std::size_t>(k + d)];
+    if (std::isnan(x) || std::isnan(y)) continue;
+    n += 1.0;
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    syy += y * y;
+    sxy += x * y;
+  }
+  ShiftedCorrelation c;
+  c.points = static_cast<std::size_t>(n);
+  const double vx = n * sxx - sx * sx, vy = n * syy - sy * sy;
+  if (vx > 0.0 && vy > 0.0) c.ncc = (n * sxy - sx * sy) / std::sqrt(vx * vy);
+  return c;
 }
 
 }  // namespace hybridtrack::registration::detail

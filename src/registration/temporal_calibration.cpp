@@ -93,22 +93,10 @@ Result<TemporalCalibrationReport> estimate_time_offset(std::span<const double> r
   std::vector<double> ncc(2 * lags + 1, -std::numeric_limits<double>::infinity());
   std::vector<std::size_t> used(ncc.size(), 0);
   for (std::size_t l = 0; l < ncc.size(); ++l) {  // lag (l - lags) steps
-    double n = 0.0, sx = 0.0, sy = 0.0, sxx = 0.0, syy = 0.0, sxy = 0.0;
-    for (std::size_t k = 0; k < count; ++k) {
-      const double x = ref[k];
-      const double y = mov[k + l];
-      if (std::isnan(x) || std::isnan(y)) continue;
-      n += 1.0;
-      sx += x;
-      sy += y;
-      sxx += x * x;
-      syy += y * y;
-      sxy += x * y;
-    }
-    used[l] = static_cast<std::size_t>(n);
-    if (n < 0.5 * static_cast<double>(count)) continue;  // too little overlap at this lag
-    const double vx = n * sxx - sx * sx, vy = n * syy - sy * sy;
-    if (vx > 0.0 && vy > 0.0) ncc[l] = (n * sxy - sx * sy) / std::sqrt(vx * vy);
+    const detail::ShiftedCorrelation c = detail::shifted_correlation(ref, mov, static_cast<long long>(l));
+    used[l] = c.points;
+    if (static_cast<double>(c.points) < 0.5 * static_cast<double>(count)) continue;  // too little overlap at this lag
+    ncc[l] = c.ncc;
   }
   const auto peak = static_cast<std::size_t>(std::max_element(ncc.begin(), ncc.end()) - ncc.begin());
   double offset = 0.0;  // sub-step refinement by a parabola through the peak and its neighbours

@@ -58,6 +58,22 @@ Result<const field::DeviceFigures*> figures_for(const field::Calibration& c, con
 
 std::string device_kind(const DeviceConfig& device) { return device.driver; }
 
+Result<std::optional<std::size_t>> reference_tool_index(const FusionConfig& fusion,
+                                                       const std::vector<ToolDefinition>& tools) {
+  if (fusion.reference == "optical") return std::optional<std::size_t>{};
+  std::size_t r = 0;
+  while (r < tools.size() && tools[r].name != fusion.reference) ++r;
+  if (r == tools.size()) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("fusion.reference: '{}' is not a tracked tool (use \"optical\" or a tool name)",
+                            fusion.reference));
+  }
+  if (!tools[r].has_optical()) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("fusion.reference: '{}' has no optical marker", fusion.reference));
+  }
+  return std::optional<std::size_t>{r};
+}
+
 Result<std::vector<ToolDefinition>> read_tool_files(const std::vector<std::string>& paths) {
   std::vector<ToolDefinition> tools;
   for (const std::string& path : paths) {
@@ -172,20 +188,9 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
     s.optical_error_mm = std::sqrt(3.0) * jitter.value;  // per-axis sd -> 3-D RMS; the driver keeps its figure if larger
   }
 
-  if (config.fusion.reference != "optical") {
-    std::size_t r = 0;
-    while (r < s.tools.size() && s.tools[r].name != config.fusion.reference) ++r;
-    if (r == s.tools.size()) {
-      return fail(ErrorCode::InvalidArgument,
-                  fmt::format("fusion.reference: '{}' is not a tracked tool (use \"optical\" or a tool name)",
-                              config.fusion.reference));
-    }
-    if (!s.tools[r].has_optical()) {
-      return fail(ErrorCode::InvalidArgument,
-                  fmt::format("fusion.reference: '{}' has no optical marker", config.fusion.reference));
-    }
-    s.options.reference_tool = r;
-  }
+  auto reference = reference_tool_index(config.fusion, s.tools);
+  if (!reference) return std::unexpected(reference.error());
+  s.options.reference_tool = *reference;
   return s;
 }
 

@@ -31,6 +31,11 @@ namespace hybridtrack::session {
 /// (`validate_tool_set`): names and channels unique.
 [[nodiscard]] Result<std::vector<ToolDefinition>> read_tool_files(const std::vector<std::string>& paths);
 
+/// The tool poses are served relative to: none for `reference = "optical"`, else the index of
+/// the tool named (it must be tracked and have an optical marker; the message names it).
+[[nodiscard]] Result<std::optional<std::size_t>> reference_tool_index(const FusionConfig& fusion,
+                                                                      const std::vector<ToolDefinition>& tools);
+
 /// A run's tools, calibration and engine settings (see the file comment).
 struct DeviceSession {
   std::vector<ToolDefinition> tools;
