@@ -16,18 +16,6 @@ namespace {
 using detail::quaternion_at;
 using detail::vector_at;
 
-/// Column indices of a group of names, all required.
-template <std::size_t N>
-Result<std::array<std::size_t, N>> require_columns(const CsvTable& table, const std::array<const char*, N>& names) {
-  std::array<std::size_t, N> cols{};
-  for (std::size_t k = 0; k < N; ++k) {
-    auto c = table.require_column(names[k]);
-    if (!c) return std::unexpected(c.error());
-    cols[k] = *c;
-  }
-  return cols;
-}
-
 /// Column indices of a group of names when every one is present, else nullopt.
 template <std::size_t N>
 std::optional<std::array<std::size_t, N>> optional_columns(const CsvTable& table,

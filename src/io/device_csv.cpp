@@ -23,17 +23,6 @@ bool device_csv_blank(std::string_view cell) {
                           (cell[1] == 'a' || cell[1] == 'A') && (cell[2] == 'n' || cell[2] == 'N'));
 }
 
-template <std::size_t N>
-Result<std::array<std::size_t, N>> device_csv_columns(const CsvTable& table, const std::array<const char*, N>& names) {
-  std::array<std::size_t, N> cols{};
-  for (std::size_t k = 0; k < N; ++k) {
-    auto c = table.require_column(names[k]);
-    if (!c) return std::unexpected(c.error());
-    cols[k] = *c;
-  }
-  return cols;
-}
-
 std::string device_csv_number(double v, int decimals) {
   return std::isfinite(v) ? fmt::format("{:.{}f}", v, decimals) : std::string();
 }
@@ -48,9 +37,9 @@ Result<std::vector<Sample>> device_csv_samples(const CsvTable& table, const Devi
   if (!sensor_col) return std::unexpected(sensor_col.error());
   auto status_col = table.require_column("status");
   if (!status_col) return std::unexpected(status_col.error());
-  auto p_cols = device_csv_columns(table, kDeviceCsvPosition);
+  auto p_cols = require_columns(table, kDeviceCsvPosition);
   if (!p_cols) return std::unexpected(p_cols.error());
-  auto q_cols = device_csv_columns(table, kDeviceCsvRotation);
+  auto q_cols = require_columns(table, kDeviceCsvRotation);
   if (!q_cols) return std::unexpected(q_cols.error());
   const std::optional<std::size_t> quality_col = table.column("quality");
   if (table.row_count() == 0) {

@@ -39,12 +39,9 @@ std::string format_dwell_records(std::span<const DwellRecord> records) {
 Result<std::vector<DwellRecord>> read_dwell_records(const std::filesystem::path& path) {
   auto table = io::CsvTable::read(path);
   if (!table) return std::unexpected(table.error());
-  std::array<std::size_t, kDwellColumns.size()> col{};
-  for (std::size_t i = 0; i < kDwellColumns.size(); ++i) {
-    auto c = table->require_column(kDwellColumns[i]);
-    if (!c) return std::unexpected(c.error());
-    col[i] = *c;
-  }
+  auto columns = io::require_columns(*table, kDwellColumns);
+  if (!columns) return std::unexpected(columns.error());
+  const std::array<std::size_t, kDwellColumns.size()>& col = *columns;
   std::vector<DwellRecord> out;
   for (std::size_t row = 0; row < table->row_count(); ++row) {
     std::array<double, kDwellColumns.size()> v{};

@@ -7,6 +7,7 @@
 /// double quotes ("" inside a quoted cell is one quote); CRLF line ends are accepted.
 /// Every data row must have as many cells as the header.
 
+#include <array>
 #include <cstddef>
 #include <filesystem>
 #include <optional>
@@ -50,6 +51,20 @@ class CsvTable {
   std::vector<std::vector<std::string>> rows_;
   std::vector<std::size_t> lines_;
 };
+
+/// The column indices of `names`, all required: the first missing one is the error
+/// (`CsvTable::require_column`).
+template <std::size_t N>
+[[nodiscard]] Result<std::array<std::size_t, N>> require_columns(const CsvTable& table,
+                                                                 const std::array<const char*, N>& names) {
+  std::array<std::size_t, N> cols{};
+  for (std::size_t k = 0; k < N; ++k) {
+    auto c = table.require_column(names[k]);
+    if (!c) return std::unexpected(c.error());
+    cols[k] = *c;
+  }
+  return cols;
+}
 
 /// Parses a complete string as a finite number (leading/trailing blanks allowed).
 [[nodiscard]] std::optional<double> parse_number(std::string_view text);
