@@ -60,7 +60,7 @@ target_compile_definitions(session_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJEC
 hybridtrack_test(fusion_test
   SOURCES fusion/arbitration_test.cpp fusion/pose_filter_test.cpp fusion/em_bias_test.cpp
           fusion/em_tool_test.cpp fusion/tool_estimator_test.cpp fusion/engine_test.cpp
-          fusion/pipeline_test.cpp
+          fusion/pipeline_test.cpp fusion/em_input_test.cpp
   DEPS hybridtrack::fusion hybridtrack::field hybridtrack::detection)
 
 hybridtrack_test(io_test

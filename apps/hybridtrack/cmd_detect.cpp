@@ -263,7 +263,7 @@ void add_detect_command(CLI::App& app, int& exit_code) {
                           ") or a scene file: the experiment against the simulator's truth");
   auto* in = cmd->add_option("--in", a->in_path, "Recording CSV: t,sensor,x,y,z[,qw,qx,qy,qz][,quality] (mm)");
   scenario->excludes(in);
-  cmd->add_option("--body", a->body_path, "--in: body file (JSON) with the sensors' positions or one pair distance")
+  cmd->add_option("--body", a->body_path, "--in: the body: a tool file (.toml) or a body file (JSON) with the sensors' positions or one pair distance")
       ->needs(in);
   cmd->add_option("--out", a->out_dir, "Output folder (created if missing)")->required();
   cmd->add_option("--detectors", a->detectors,

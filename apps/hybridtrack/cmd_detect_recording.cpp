@@ -5,6 +5,7 @@
 #include <fmt/ranges.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <cmath>
 #include <iterator>
 #include <limits>
@@ -15,10 +16,13 @@
 
 #include "commands.hpp"
 #include "detect_args.hpp"
+#include "hybridtrack/detection/body_snapshot.hpp"
 #include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
+#include "hybridtrack/fusion/em_input.hpp"
 #include "hybridtrack/io/body_file.hpp"
+#include "hybridtrack/io/tool_file.hpp"
 #include "hybridtrack/io/sensor_recording_csv.hpp"
 #include "hybridtrack/io/text_file.hpp"
 #include "json_output.hpp"
@@ -37,9 +41,16 @@ std::string number_cell(double v) {
 }  // namespace
 
 int run_detect_recording(const DetectArgs& a) {
-  auto description = io::read_body_file(a.body_path);
-  if (!description) {
-    fmt::print(stderr, "error: --body: {}\n", description.error().message);
+  // The body is a tool: a tool file (.toml) or a body file (JSON).
+  auto tool = std::filesystem::path(a.body_path).extension() == ".toml" ? io::read_tool_file(a.body_path)
+                                                                         : io::read_body_file(a.body_path);
+  if (!tool) {
+    fmt::print(stderr, "error: --body: {}\n", tool.error().message);
+    return kExitInputError;
+  }
+  if (tool->sensors.size() < 2) {
+    fmt::print(stderr, "error: --body: {}: tool '{}' has {} EM sensors; the detectors need at least 2\n", a.body_path,
+               tool->name, tool->sensors.size());
     return kExitInputError;
   }
   auto recording = io::read_sensor_recording(a.in_path);
@@ -54,11 +65,7 @@ int run_detect_recording(const DetectArgs& a) {
     return kExitUsage;
   }
 
-  detection::RigidBody body;
-  body.name = description->name;
-  body.sensors = description->sensors;
-  body.p_sensor_in_body_mm = description->p_sensor_in_body_mm;
-  body.q_body_sensor = description->q_body_sensor;
+  const detection::RigidBody body = detection::rigid_body_of(*tool);
   // Recording sensor index -> body sensor index (or none).
   std::vector<std::ptrdiff_t> slot(recording->sensor_names.size(), -1);
   for (std::size_t s = 0; s < body.sensors.size(); ++s) {
@@ -71,15 +78,18 @@ int run_detect_recording(const DetectArgs& a) {
     slot[static_cast<std::size_t>(it - recording->sensor_names.begin())] = static_cast<std::ptrdiff_t>(s);
   }
 
-  std::optional<field::EmCorrector> corrector;
+  // Without --calibration the readings stay in the EM frame, uncorrected (an identity
+  // registration without a field model).
+  field::Calibration calibration;
   if (!a.calibration_path.empty()) {
     auto cal = field::read_calibration_file(a.calibration_path);
     if (!cal) {
       fmt::print(stderr, "error: --calibration: {}\n", cal.error().message);
       return kExitInputError;
     }
-    corrector.emplace(*cal);
+    calibration = std::move(*cal);
   }
+  const field::EmCorrector corrector(calibration);
 
   detection::NoiseModel noise;
   // EM position noise lies mostly in the two axes across the emitter direction: RMS / sqrt(2)
@@ -88,7 +98,7 @@ int run_detect_recording(const DetectArgs& a) {
   noise.range_ref_mm = a.noise_range_mm;
   const std::size_t n = body.sensors.size();
   const bool use_pair = wanted(a, "pair-distance");
-  const bool use_shape = wanted(a, "shape") && n >= 3 && !description->distance_only;
+  const bool use_shape = wanted(a, "shape") && n >= 3;
   const bool use_quality = wanted(a, "device-quality") && recording->has_quality && a.quality_threshold.has_value();
   const bool use_temporal = wanted(a, "temporal");
   if (wanted(a, "device-quality") && recording->has_quality && !a.quality_threshold && !a.detectors.empty()) {
@@ -126,23 +136,12 @@ int run_detect_recording(const DetectArgs& a) {
     std::size_t valid = 0;
     for (const io::RecordedReading& r : recording->readings_of(frame)) {
       if (slot[r.sensor] < 0 || !r.valid) continue;
-      detection::SensorReading& out = readings[static_cast<std::size_t>(slot[r.sensor])];
-      out.range_mm = r.p_mm.norm();  // the device frame's origin is its field generator
-      out.device_quality = r.quality;
-      out.has_orientation = r.has_orientation;
-      out.p_mm = r.p_mm;
-      out.q = r.q;
-      if (corrector) {
-        const field::CorrectedReading c = corrector->correct(r.p_mm, r.has_orientation ? &r.q : nullptr);
-        if (c.status != TrackingStatus::Ok || !c.has_position) {
-          ++outside;
-          continue;
-        }
-        out.p_mm = c.p_opt_mm;
-        out.q = c.q_opt_sensor;
-        out.has_orientation = c.has_orientation;
-      }
-      out.valid = true;
+      // The engine's conversion and its rule for readings outside the volume (em_input.hpp).
+      const fusion::EmSensorInput in = fusion::corrected_em_input(
+          corrector, TrackingStatus::Ok, r.p_mm, r.has_orientation ? &r.q : nullptr, r.quality);
+      if (in.status == TrackingStatus::OutOfVolume) ++outside;
+      if (!fusion::judged_by_detectors(in)) continue;
+      readings[static_cast<std::size_t>(slot[r.sensor])] = in.reading;
       ++valid;
     }
     detection::BodySnapshot snapshot;
@@ -200,7 +199,9 @@ int run_detect_recording(const DetectArgs& a) {
                100.0 * rate);
   }
   fmt::print("  {:<16} judged {:>7}, alarms {:>7}\n", "combined", frames_judged, frames_distorted);
-  if (outside > 0) fmt::print("  {} readings outside the calibrated volume were not judged\n", outside);
+  if (outside > 0) {
+    fmt::print("  {} readings outside the calibrated volume were not judged\n", outside);
+  }
   nlohmann::json summary = {
       {"input", a.in_path},
       {"body", body.name},

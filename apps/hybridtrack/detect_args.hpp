@@ -12,7 +12,7 @@ namespace hybridtrack::app {
 struct DetectArgs {
   std::string scenario;   ///< --scenario: built-in name or scene file
   std::string in_path;    ///< --in: recording CSV
-  std::string body_path;  ///< --body: body file (JSON)
+  std::string body_path;  ///< --body: tool file (.toml) or body file (JSON)
   std::string out_dir;
   std::vector<std::string> detectors;  ///< empty: all that apply
   double threshold_mm = 0.0;           ///< > 0: fixed thresholds (mm)

@@ -208,7 +208,7 @@ Result<nlohmann::json> write_detect_report(const std::filesystem::path& out_dir,
     for (const DetectionRecord& r : e.records) records += r.body == b ? 1 : 0;
     bodies.push_back({{"name", body.body.name},
                       {"sensors", body.body.sensors},
-                      {"optical", body.has_optical},
+                      {"optical", body.tool.has_optical()},
                       {"detectors", active},
                       {"false_alarm_share", shares},
                       {"records", records}});
@@ -216,7 +216,7 @@ Result<nlohmann::json> write_detect_report(const std::filesystem::path& out_dir,
     // Distortion (the emitter where it was calibrated) apart from a moved emitter (a tilted
     // table: the registration is lost, which no EM-only check can see).
     perf.push_back(performance_group(e, b, "all", [](const DetectionRecord& r) { return !r.emitter_moved; }));
-    if (body.has_optical) {
+    if (body.tool.has_optical()) {
       perf.push_back(performance_group(e, b, "optical available",
                                        [](const DetectionRecord& r) { return !r.emitter_moved && r.optical; }));
       perf.push_back(performance_group(e, b, "no optical",

@@ -7,11 +7,14 @@ namespace hybridtrack::detection {
 RigidBody rigid_body_of(const ToolDefinition& tool) {
   RigidBody body;
   body.name = tool.name;
+  bool orientations = true;
   for (const ToolSensor& s : tool.sensors) {
     body.sensors.push_back(s.name);
     body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
     body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
+    orientations = orientations && s.orientation_known;
   }
+  if (!orientations) body.q_body_sensor.clear();  // positions only
   return body;
 }
 

@@ -13,8 +13,10 @@
 #include "hybridtrack/detection/pair_distance_detector.hpp"
 #include "hybridtrack/detection/shape_detector.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
+#include "hybridtrack/fusion/em_input.hpp"
 #include "hybridtrack/sim/em_solver.hpp"
 #include "hybridtrack/simdevices/environment_change.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 
 namespace hybridtrack::experiments {
 namespace {
@@ -116,28 +118,24 @@ Result<std::vector<ExperimentBody>> plan_bodies(const sim::SimulatedWorld& world
   if (o.detectors.empty()) wanted = (1u << kDetectorCount) - 1u;
   if (std::isnan(o.quality_threshold)) wanted &= ~(1u << kQuality);
 
+  // The engine's tools of the world (one ToolDefinition each), so that the detectors check
+  // the layout the engine uses.
+  auto session = simdevices::make_sim_session(world);
+  if (!session) return std::unexpected(session.error());
   std::vector<ExperimentBody> bodies;
-  const sim::Scene& scene = world.scene();
-  for (std::size_t t = 0; t < scene.tools.size(); ++t) {
-    const sim::ToolSpec& tool = scene.tools[t];
-    if (tool.em_sensors.empty()) continue;
+  for (std::size_t t = 0; t < session->tools.size(); ++t) {
+    ToolDefinition& tool = session->tools[t];
+    if (!tool.has_em()) continue;
     ExperimentBody b;
-    b.tool_index = t;
-    b.body.name = tool.name;
-    b.has_optical = tool.optical.has_value();
-    for (const sim::EmSensorSpec& s : tool.em_sensors) {
-      b.body.sensors.push_back(s.name);
-      b.body.p_sensor_in_body_mm.push_back(s.T_tool_sensor.translation());
-      b.body.q_body_sensor.push_back(s.T_tool_sensor.rotation());
-    }
-    for (std::size_t i = 0; i < world.em_sensors().size(); ++i) {
-      if (world.em_sensors()[i].tool_index == t) b.sensor_index.push_back(i);
-    }
-    const std::size_t n = tool.em_sensors.size();
+    b.tool_index = session->scene_tool[t];
+    b.body = detection::rigid_body_of(tool);
+    for (const std::uint32_t channel : em_channels(tool)) b.sensor_index.push_back(channel);
+    b.tool = std::move(tool);
+    const std::size_t n = b.tool.sensors.size();
     std::uint32_t applies = (1u << kTemporal) | (1u << kQuality);
     if (n >= 2) applies |= 1u << kPair;
     if (n >= 3) applies |= 1u << kShape;
-    if (b.has_optical) applies |= 1u << kCrossCheck;
+    if (b.tool.has_optical()) applies |= 1u << kCrossCheck;
     b.active = wanted & applies;
     const int count = std::popcount(b.active);
     for (std::size_t k = 0; k < kDetectorCount; ++k) {
@@ -304,20 +302,14 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
         rec.t_s = r.sample.time.device_s;
         detection::SensorReading& reading = run.readings[s];
         reading = detection::SensorReading{};
-        if (r.sample.status != TrackingStatus::Ok) continue;
-        const Eigen::Quaterniond q_em = r.sample.pose.rotation();
-        const field::CorrectedReading c = corrector.correct(r.sample.pose.translation(), &q_em);
-        if (c.status != TrackingStatus::Ok || !c.has_position) continue;
-        reading.valid = true;
-        reading.p_mm = c.p_opt_mm;
-        reading.has_orientation = c.has_orientation;
-        reading.q = c.q_opt_sensor;
-        reading.range_mm = r.sample.pose.translation().norm();
-        reading.device_quality = r.sample.device_quality;
+        // The engine's conversion and its rule for readings outside the volume (em_input.hpp).
+        const fusion::EmSensorInput in = fusion::corrected_em_input(corrector, r.sample);
+        if (!judged_by_detectors(in)) continue;
+        reading = in.reading;
         ++rec.valid_sensors;
 
         const Eigen::Vector3d p_true_opt = T_opt_em_true * r.T_em_sensor_true.translation();
-        total = std::max(total, (c.p_opt_mm - p_true_opt).norm());
+        total = std::max(total, (reading.p_mm - p_true_opt).norm());
         const std::optional<Pose> noise_free = world.noise_free_reading(r.T_em_sensor_true);
         double e = std::numeric_limits<double>::infinity();  // the device could not even form a pose
         if (noise_free) {
@@ -352,7 +344,7 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
       detection::BodySnapshot snapshot;
       snapshot.t_s = rec.t_s;
       snapshot.sensors = run.readings;
-      if (b.has_optical) snapshot.T_frame_body_optical = optical_at(optical[b.tool_index], rec.t_s, max_gap_s);
+      if (b.tool.has_optical()) snapshot.T_frame_body_optical = optical_at(optical[b.tool_index], rec.t_s, max_gap_s);
       rec.optical = snapshot.T_frame_body_optical.has_value();
 
       const detection::CombinedDecision decision = run.combined->evaluate(snapshot);

@@ -7,6 +7,7 @@ hybridtrack_module(fusion
     engine_defaults.cpp
     pipeline.cpp
     em_bias.cpp
+    em_input.cpp
     em_tool.cpp
     pose_filter.cpp
     tool_estimator.cpp

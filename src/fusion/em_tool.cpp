@@ -25,6 +25,7 @@ Result<EmToolMeasurer> EmToolMeasurer::create(const detection::RigidBody& body,
   if (auto v = detection::validate(detectors.noise); !v) return std::unexpected(v.error());
   EmToolMeasurer m;
   m.noise_ = detectors.noise;
+  m.layout_has_orientations_ = !body.q_body_sensor.empty();
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Quaterniond q =
         body.q_body_sensor.empty() ? Eigen::Quaterniond::Identity() : body.q_body_sensor[i].normalized();
@@ -65,11 +66,9 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
   for (std::size_t i = 0; i < n; ++i) {
     const EmSensorInput& s = sensors[i];
     readings_[i] = s.reading;
-    const bool usable = (s.status == TrackingStatus::Ok || s.status == TrackingStatus::OutOfVolume) &&
-                        s.reading.has_position();
-    readings_[i].valid = usable;
+    readings_[i].valid = judged_by_detectors(s);
     w_[i] = 0.0;
-    if (!usable) continue;
+    if (!poses_tool(s)) continue;
     ++used;
     if (s.status != TrackingStatus::Ok) all_corrected = false;
     const double sigma = noise_.sigma_mm(s.reading.range_mm);
@@ -100,7 +99,7 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
       posed = true;
     }
   }
-  if (!posed && nearest < n) {
+  if (!posed && nearest < n && layout_has_orientations_) {
     const detection::SensorReading& r = sensors[nearest].reading;
     auto T_ref_sensor = Pose::from_quaternion(r.q.normalized(), r.p_mm);
     if (T_ref_sensor) {

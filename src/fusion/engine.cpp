@@ -173,23 +173,7 @@ void FusionEngine::process_optical() {
 
 void FusionEngine::process_em() {
   for (std::size_t slot = 0; slot < em_.samples.size(); ++slot) {
-    EmSensorInput& in = inputs_[slot];
-    in = EmSensorInput{};
-    if (!em_.present[slot]) continue;
-    const Sample& s = em_.samples[slot];
-    if (s.status != TrackingStatus::Ok) {
-      in.status = s.status;
-      continue;
-    }
-    const Eigen::Quaterniond q_em = s.pose.rotation();
-    const field::CorrectedReading c = corrector_->correct(s.pose.translation(), &q_em);
-    in.status = c.has_position ? c.status : TrackingStatus::Invalid;
-    in.reading.valid = c.has_position;
-    in.reading.p_mm = c.p_opt_mm;
-    in.reading.has_orientation = c.has_orientation;
-    in.reading.q = c.q_opt_sensor;
-    in.reading.range_mm = s.pose.translation().norm();
-    in.reading.device_quality = s.device_quality;
+    inputs_[slot] = em_.present[slot] ? corrected_em_input(*corrector_, em_.samples[slot]) : EmSensorInput{};
   }
   for (std::size_t t = 0; t < tools_.size(); ++t) {
     if (!measurers_[t]) continue;

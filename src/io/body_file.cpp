@@ -107,15 +107,29 @@ Result<SensorEntry> sensor_entry(const json& s, std::string_view path) {
   return entry;
 }
 
+/// Sensor `index` of a body: channel index + 1 (the recording names sensors, so the channel
+/// only keeps the tool valid), its position and, when given, its orientation.
+ToolSensor sensor(std::string name, std::size_t index, const Eigen::Vector3d& p_mm,
+                  const std::optional<Eigen::Quaterniond>& q) {
+  ToolSensor s;
+  s.name = std::move(name);
+  s.channel = static_cast<std::uint32_t>(index + 1);
+  // q is unit (checked and normalised on reading) and p finite: the pose always exists.
+  s.T_tool_sensor = *Pose::from_quaternion(q.value_or(Eigen::Quaterniond::Identity()), p_mm);
+  s.orientation_known = q.has_value();
+  s.provenance = "body file";
+  return s;
+}
+
 /// The body without the "body file <source>: " prefix.
-Result<BodyDescription> parse_body(const json& j) {
+Result<ToolDefinition> parse_body(const json& j) {
   if (!j.is_object()) {
     return fail(ErrorCode::Parse, fmt::format("expected a JSON object at the top level, got {}", j.type_name()));
   }
   if (const auto key = unknown_key(j, kTopLevelKeys)) {
     return fail(ErrorCode::Parse, fmt::format("unknown key \"{}\" (known keys: {})", *key, key_list(kTopLevelKeys)));
   }
-  BodyDescription body;
+  ToolDefinition body;
   body.name = "body";
   if (const auto name = j.find("name"); name != j.end()) {
     auto n = non_empty_string(*name, "name");
@@ -138,7 +152,7 @@ Result<BodyDescription> parse_body(const json& j) {
     for (std::size_t i = 0; i < sensors->size(); ++i) {
       auto n = non_empty_string((*sensors)[i], fmt::format("sensors[{}]", i));
       if (!n) return std::unexpected(n.error());
-      body.sensors.push_back(std::move(*n));
+      body.sensors.push_back(sensor(std::move(*n), i, Eigen::Vector3d::Zero(), std::nullopt));
     }
     if (body.sensors.size() != 2) {
       return fail(ErrorCode::Parse,
@@ -156,8 +170,7 @@ Result<BodyDescription> parse_body(const json& j) {
     if (!std::isfinite(d) || d <= 0.0) {
       return fail(ErrorCode::Parse, fmt::format("pair_distance_mm: {} is not a finite distance > 0", distance->dump()));
     }
-    body.p_sensor_in_body_mm = {Eigen::Vector3d::Zero(), Eigen::Vector3d(d, 0.0, 0.0)};
-    body.distance_only = true;
+    body.sensors[1].T_tool_sensor = *Pose::from_quaternion(Eigen::Quaterniond::Identity(), Eigen::Vector3d(d, 0.0, 0.0));
   } else {
     if (distance != j.end()) {
       return fail(ErrorCode::Parse,
@@ -168,8 +181,7 @@ Result<BodyDescription> parse_body(const json& j) {
     for (std::size_t i = 0; i < sensors->size(); ++i) {
       auto entry = sensor_entry((*sensors)[i], fmt::format("sensors[{}]", i));
       if (!entry) return std::unexpected(entry.error());
-      body.sensors.push_back(std::move(entry->name));
-      body.p_sensor_in_body_mm.push_back(entry->p_mm);
+      body.sensors.push_back(sensor(std::move(entry->name), i, entry->p_mm, entry->q));
       orientations.push_back(entry->q);
     }
     const auto with =
@@ -180,18 +192,15 @@ Result<BodyDescription> parse_body(const json& j) {
       const auto k = static_cast<std::size_t>(without - orientations.begin());
       return fail(ErrorCode::Parse, fmt::format("sensors[{}] (\"{}\") has an orientation but sensors[{}] (\"{}\") has "
                                                 "none: give an orientation for every sensor or for none",
-                                                i, body.sensors[i], k, body.sensors[k]));
-    }
-    if (with != orientations.end()) {
-      for (const auto& q : orientations) body.q_body_sensor.push_back(*q);
+                                                i, body.sensors[i].name, k, body.sensors[k].name));
     }
   }
   for (std::size_t i = 1; i < body.sensors.size(); ++i) {
-    const auto first =
-        std::find(body.sensors.begin(), body.sensors.begin() + static_cast<std::ptrdiff_t>(i), body.sensors[i]);
-    if (first != body.sensors.begin() + static_cast<std::ptrdiff_t>(i)) {
-      return fail(ErrorCode::Parse, fmt::format("sensors[{}]: name \"{}\" is used twice (also sensors[{}])", i,
-                                                body.sensors[i], first - body.sensors.begin()));
+    for (std::size_t k = 0; k < i; ++k) {
+      if (body.sensors[k].name == body.sensors[i].name) {
+        return fail(ErrorCode::Parse, fmt::format("sensors[{}]: name \"{}\" is used twice (also sensors[{}])", i,
+                                                  body.sensors[i].name, k));
+      }
     }
   }
   return body;
@@ -199,7 +208,7 @@ Result<BodyDescription> parse_body(const json& j) {
 
 }  // namespace
 
-Result<BodyDescription> parse_body_json(std::string_view text, std::string_view source_name) {
+Result<ToolDefinition> parse_body_json(std::string_view text, std::string_view source_name) {
   json j;
   try {
     j = json::parse(text);
@@ -216,7 +225,7 @@ Result<BodyDescription> parse_body_json(std::string_view text, std::string_view 
   return body;
 }
 
-Result<BodyDescription> read_body_file(const std::filesystem::path& path) {
+Result<ToolDefinition> read_body_file(const std::filesystem::path& path) {
   auto text = read_text_file(path);
   if (!text) return std::unexpected(text.error());
   return parse_body_json(*text, path.string());

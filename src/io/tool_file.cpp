@@ -96,6 +96,9 @@ class ToolFileReader : public detail::TomlReader {
       if (const std::optional<std::int64_t> dof = optional_integer(t, "dof", 5, 6)) s.dof = static_cast<int>(*dof);
       if (const toml::node* pose_node = find(t, "T_tool_sensor")) {
         s.T_tool_sensor = pose(*pose_node, key_path_child(path, "T_tool_sensor"));
+        // A position without quaternion or rotation_deg: the orientation is not known.
+        const toml::table* table = pose_node->as_table();
+        s.orientation_known = table != nullptr && (table->contains("quaternion") || table->contains("rotation_deg"));
       }
       read_bool(t, "measured", s.measured);
       read_string(t, "provenance", false, s.provenance);
@@ -164,8 +167,12 @@ std::string format_tool_file(const ToolDefinition& tool) {
   for (const ToolSensor& s : tool.sensors) {
     const Eigen::Quaterniond q = s.T_tool_sensor.rotation();
     out += fmt::format("\n[[sensors]]\nname = {}\nchannel = {}\ndof = {}\n", toml_string(s.name), s.channel, s.dof);
-    out += fmt::format("T_tool_sensor = {{ position_mm = {}, quaternion = [{}, {}, {}, {}] }}\n",
-                       vector_text(s.T_tool_sensor.translation()), q.w(), q.x(), q.y(), q.z());
+    if (s.orientation_known) {
+      out += fmt::format("T_tool_sensor = {{ position_mm = {}, quaternion = [{}, {}, {}, {}] }}\n",
+                         vector_text(s.T_tool_sensor.translation()), q.w(), q.x(), q.y(), q.z());
+    } else {
+      out += fmt::format("T_tool_sensor = {{ position_mm = {} }}\n", vector_text(s.T_tool_sensor.translation()));
+    }
     out += fmt::format("measured = {}\n", s.measured ? "true" : "false");
     if (!s.provenance.empty()) out += fmt::format("provenance = {}\n", toml_string(s.provenance));
   }

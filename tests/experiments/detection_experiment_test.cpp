@@ -357,9 +357,9 @@ TEST(PlanBodies, ToolsWithEmSensorsBecomeBodies) {
   EXPECT_EQ((*bodies)[1].tool_index, 1u);
   EXPECT_EQ((*bodies)[2].tool_index, 3u);
   EXPECT_EQ((*bodies)[0].body.name, "Triad");
-  EXPECT_TRUE((*bodies)[0].has_optical);
-  EXPECT_FALSE((*bodies)[1].has_optical);
-  EXPECT_TRUE((*bodies)[2].has_optical);
+  EXPECT_TRUE((*bodies)[0].tool.has_optical());
+  EXPECT_FALSE((*bodies)[1].tool.has_optical());
+  EXPECT_TRUE((*bodies)[2].tool.has_optical());
   for (const ExperimentBody& b : *bodies) {
     ASSERT_EQ(b.sensor_index.size(), b.body.sensors.size());
     ASSERT_EQ(b.body.p_sensor_in_body_mm.size(), b.body.sensors.size());

@@ -211,9 +211,14 @@ TEST(EmToolMeasurer, TheShapeDetectorFlagsADisplacedSensor) {
   EXPECT_TRUE(bad.has_pose());
   EXPECT_NE(bad.reasons & (1u << 1), 0u);
   EXPECT_EQ(bad.reasons & ~(1u << 1), 0u);
-  // An OutOfVolume input that the detector flags is Distorted too.
+  // An OutOfVolume (uncorrected) reading poses the tool but is not judged (em_input.hpp):
+  // two judged sensors are too few for the shape check, and the pose is OutOfVolume, not Ok.
   in[0].status = TrackingStatus::OutOfVolume;
-  EXPECT_EQ(m.measure(0.02, in).status, TrackingStatus::Distorted);
+  const EmToolMeasurement outside = m.measure(0.02, in);
+  EXPECT_EQ(outside.status, TrackingStatus::OutOfVolume);
+  EXPECT_TRUE(outside.has_pose());
+  EXPECT_EQ(outside.sensors, 3u);
+  EXPECT_EQ(outside.reasons, 0u);
 }
 
 TEST(EmToolMeasurer, DetectorsThatDoNotApplyAreLeftOut) {

@@ -95,6 +95,39 @@ TEST_F(DetectCli, ShapeCheckFlagsAPushedSensorAndStaysQuietOtherwise) {
   EXPECT_EQ(summary["body"], "Probe");
 }
 
+TEST_F(DetectCli, AToolFileIsTheSameBodyAsTheBodyFile) {
+  // The probe of kBody3 as a tool file (positions only: orientations unknown).
+  write("probe.toml", R"(format = "hybridtrack-tool"
+version = 1
+name = "Probe"
+[[sensors]]
+name = "s1"
+channel = 1
+T_tool_sensor = { position_mm = [0, 0, 0] }
+[[sensors]]
+name = "s2"
+channel = 2
+T_tool_sensor = { position_mm = [80, 0, 0] }
+[[sensors]]
+name = "s3"
+channel = 3
+T_tool_sensor = { position_mm = [30, 60, 0] }
+)");
+  write("probe.json", kBody3);
+  write("rec.csv", probe_recording(400, 300, 320));
+  auto r = run(fmt::format("detect --in {} --body {} --out {}", path("rec.csv"), path("probe.json"), path("json")));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(fmt::format("detect --in {} --body {} --out {}", path("rec.csv"), path("probe.toml"), path("toml")));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(read("json/detections.csv"), read("toml/detections.csv"));
+  EXPECT_EQ(read_json("toml/summary.json")["body"], "Probe");
+  // A tool with one EM sensor is no body to check.
+  write("one.toml", "format = \"hybridtrack-tool\"\nversion = 1\nname = \"Pen\"\n[[sensors]]\nname = \"s1\"\nchannel = 1\n");
+  r = run(fmt::format("detect --in {} --body {} --out {}", path("rec.csv"), path("one.toml"), path("one")));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("tool 'Pen' has 1 EM sensors; the detectors need at least 2"), std::string::npos) << r.output;
+}
+
 TEST_F(DetectCli, PairDistanceAloneMissesThePushThatShapeSees) {
   // The paper's eq. 4 on s1-s2 cannot see s3 move: the reason the shape check exists.
   write("probe.json", kBody3);

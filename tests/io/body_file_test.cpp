@@ -27,6 +27,13 @@ std::string error_of(const std::string& text) {
 
 // --- known answers ------------------------------------------------------------------------
 
+/// The sensors' names, in file order.
+std::vector<std::string> names(const ToolDefinition& body) {
+  std::vector<std::string> out;
+  for (const ToolSensor& s : body.sensors) out.push_back(s.name);
+  return out;
+}
+
 TEST(BodyFile, FullLayoutWithOrientations) {
   auto body = parse_body_json(R"({ "name": "Plate", "sensors": [
       {"name": "s1", "position_mm": [-20, 0, -5], "orientation": [1, 0, 0, 0]},
@@ -35,23 +42,24 @@ TEST(BodyFile, FullLayoutWithOrientations) {
                               "plate.json");
   ASSERT_TRUE(body) << body.error().message;
   EXPECT_EQ(body->name, "Plate");
-  EXPECT_EQ(body->sensors, (std::vector<std::string>{"s1", "s2", "s3"}));
-  ASSERT_EQ(body->p_sensor_in_body_mm.size(), 3u);
-  EXPECT_EQ(body->p_sensor_in_body_mm[0], Eigen::Vector3d(-20, 0, -5));
-  EXPECT_EQ(body->p_sensor_in_body_mm[1], Eigen::Vector3d(83, 0.5, -5));
-  EXPECT_EQ(body->p_sensor_in_body_mm[2], Eigen::Vector3d(0, 40, 0));
-  ASSERT_EQ(body->q_body_sensor.size(), 3u);
-  EXPECT_LT(body->q_body_sensor[0].angularDistance(Eigen::Quaterniond::Identity()), 1e-12);
+  EXPECT_FALSE(body->has_optical());
+  EXPECT_EQ(names(*body), (std::vector<std::string>{"s1", "s2", "s3"}));
+  ASSERT_EQ(body->sensors.size(), 3u);
+  EXPECT_EQ(body->sensors[0].T_tool_sensor.translation(), Eigen::Vector3d(-20, 0, -5));
+  EXPECT_EQ(body->sensors[1].T_tool_sensor.translation(), Eigen::Vector3d(83, 0.5, -5));
+  EXPECT_EQ(body->sensors[2].T_tool_sensor.translation(), Eigen::Vector3d(0, 40, 0));
+  EXPECT_EQ(em_channels(*body), (std::vector<std::uint32_t>{1, 2, 3}));
+  for (const ToolSensor& sensor : body->sensors) EXPECT_TRUE(sensor.orientation_known) << sensor.name;
+  EXPECT_LT(body->sensors[0].T_tool_sensor.rotation().angularDistance(Eigen::Quaterniond::Identity()), 1e-12);
   // 0.7071 has 4 decimals: within the text tolerance, and normalised on reading.
-  EXPECT_LT(
-      body->q_body_sensor[1].angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()))),
-      1e-12);
-  EXPECT_NEAR(body->q_body_sensor[1].norm(), 1.0, 1e-15);
+  const Eigen::Quaterniond q1 = body->sensors[1].T_tool_sensor.rotation();
+  EXPECT_LT(q1.angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()))), 1e-12);
+  EXPECT_NEAR(q1.norm(), 1.0, 1e-15);
   // Scalar first: (w, x, y, z) = (0, 1, 0, 0) is a half turn about x.
-  EXPECT_LT(
-      body->q_body_sensor[2].angularDistance(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))),
-      1e-12);
-  EXPECT_FALSE(body->distance_only);
+  EXPECT_LT(body->sensors[2].T_tool_sensor.rotation().angularDistance(
+                Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))),
+            1e-12);
+  EXPECT_TRUE(validate(*body)) << validate(*body).error().message;
 }
 
 TEST(BodyFile, PositionsOnlyAndTheDefaultName) {
@@ -60,11 +68,10 @@ TEST(BodyFile, PositionsOnlyAndTheDefaultName) {
                               "plate.json");
   ASSERT_TRUE(body) << body.error().message;
   EXPECT_EQ(body->name, "body");
-  EXPECT_EQ(body->sensors, (std::vector<std::string>{"a", "b"}));
-  ASSERT_EQ(body->p_sensor_in_body_mm.size(), 2u);
-  EXPECT_EQ(body->p_sensor_in_body_mm[1], Eigen::Vector3d(1.5, 2, 3));
-  EXPECT_TRUE(body->q_body_sensor.empty());
-  EXPECT_FALSE(body->distance_only);
+  EXPECT_EQ(names(*body), (std::vector<std::string>{"a", "b"}));
+  ASSERT_EQ(body->sensors.size(), 2u);
+  EXPECT_EQ(body->sensors[1].T_tool_sensor.translation(), Eigen::Vector3d(1.5, 2, 3));
+  for (const ToolSensor& sensor : body->sensors) EXPECT_FALSE(sensor.orientation_known) << sensor.name;
 }
 
 TEST(BodyFile, DistanceOnlyBodyLiesOnTheXAxis) {
@@ -72,12 +79,11 @@ TEST(BodyFile, DistanceOnlyBodyLiesOnTheXAxis) {
       parse_body_json(R"({ "name": "Plate", "sensors": ["s1", "s2"], "pair_distance_mm": 103.0 })", "plate.json");
   ASSERT_TRUE(body) << body.error().message;
   EXPECT_EQ(body->name, "Plate");
-  EXPECT_EQ(body->sensors, (std::vector<std::string>{"s1", "s2"}));
-  ASSERT_EQ(body->p_sensor_in_body_mm.size(), 2u);
-  EXPECT_EQ(body->p_sensor_in_body_mm[0], Eigen::Vector3d(0, 0, 0));
-  EXPECT_EQ(body->p_sensor_in_body_mm[1], Eigen::Vector3d(103, 0, 0));
-  EXPECT_TRUE(body->q_body_sensor.empty());
-  EXPECT_TRUE(body->distance_only);
+  EXPECT_EQ(names(*body), (std::vector<std::string>{"s1", "s2"}));
+  ASSERT_EQ(body->sensors.size(), 2u);
+  EXPECT_EQ(body->sensors[0].T_tool_sensor.translation(), Eigen::Vector3d(0, 0, 0));
+  EXPECT_EQ(body->sensors[1].T_tool_sensor.translation(), Eigen::Vector3d(103, 0, 0));
+  for (const ToolSensor& sensor : body->sensors) EXPECT_FALSE(sensor.orientation_known) << sensor.name;
 }
 
 TEST(BodyFile, ReadsAFileAndNamesItInErrors) {
@@ -91,7 +97,7 @@ TEST(BodyFile, ReadsAFileAndNamesItInErrors) {
   auto body = read_body_file(path);
   ASSERT_TRUE(body) << body.error().message;
   EXPECT_EQ(body->name, "Stylus");
-  EXPECT_EQ(body->p_sensor_in_body_mm[1], Eigen::Vector3d(120, 0, 0));
+  EXPECT_EQ(body->sensors[1].T_tool_sensor.translation(), Eigen::Vector3d(120, 0, 0));
   {
     std::ofstream out(path);
     out << R"({"sensors": ["tip"], "pair_distance_mm": 120})";

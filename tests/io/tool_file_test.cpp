@@ -124,6 +124,32 @@ channel = 4
   EXPECT_TRUE(tool->sensors[0].T_tool_sensor.translation().isZero());
 }
 
+TEST(ToolFile, APositionWithoutRotationLeavesTheOrientationUnknownAndRoundTrips) {
+  auto tool = parse_tool_file(R"(format = "hybridtrack-tool"
+version = 1
+name = "Plate"
+[[sensors]]
+name = "s1"
+channel = 1
+T_tool_sensor = { position_mm = [-20, 0, -5] }
+[[sensors]]
+name = "s2"
+channel = 2
+T_tool_sensor = { position_mm = [83, 0, -5], rotation_deg = [0, 0, 0] }
+)",
+                              "plate.toml");
+  ASSERT_TRUE(tool) << tool.error().message;
+  EXPECT_FALSE(tool->sensors[0].orientation_known);
+  EXPECT_TRUE(tool->sensors[1].orientation_known);
+  const testing::TempDir dir;
+  ASSERT_TRUE(write_tool_file(dir.path() / "plate.toml", *tool));
+  auto back = read_tool_file(dir.path() / "plate.toml");
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_FALSE(back->sensors[0].orientation_known);
+  EXPECT_TRUE(back->sensors[1].orientation_known);
+  EXPECT_EQ(back->sensors[0].T_tool_sensor.translation(), Eigen::Vector3d(-20, 0, -5));
+}
+
 TEST(ToolFile, ErrorsNameTheLineAndTheKey) {
   EXPECT_THAT(tool_error_of(stylus_with("channel = 2", "chanel = 2")),
               HasSubstr("line 12: sensors[0].chanel: unknown key"));

@@ -40,6 +40,9 @@ struct ToolSensor {
   /// index, from 0.
   std::uint32_t channel = 1;
   Pose T_tool_sensor;  ///< sensor frame into the tool frame (mm)
+  /// false: only the sensor's position on the tool is known (a body file or tool file that
+  /// gives no orientation); the rotation of T_tool_sensor is then identity and never used.
+  bool orientation_known = true;
   /// T_tool_sensor was measured (`hybridtrack handeye`) or given by the simulator; false: a
   /// design value the user typed, not yet measured.
   bool measured = false;

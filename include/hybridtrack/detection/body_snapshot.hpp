@@ -30,7 +30,8 @@ struct RigidBody {
 };
 
 /// A tool's EM sensors as the rigid body the detectors check: the tool's name, its sensors'
-/// names, positions and orientations in the tool frame (T_tool_sensor), in sensor order.
+/// names, positions and orientations in the tool frame (T_tool_sensor), in sensor order; no
+/// orientations unless every sensor's is known.
 [[nodiscard]] RigidBody rigid_body_of(const ToolDefinition& tool);
 
 /// Checks that `body` gives one position per sensor name and at least one; the message

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "hybridtrack/core/error.hpp"
+#include "hybridtrack/core/tool_definition.hpp"
 #include "hybridtrack/detection/body_snapshot.hpp"
 #include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/detection/noise_model.hpp"
@@ -75,10 +76,10 @@ struct DetectionExperimentOptions {
 
 /// One tool with EM sensors, as the experiment judges it.
 struct ExperimentBody {
+  ToolDefinition tool;                    ///< the engine's tool (`simdevices::make_sim_session`)
   std::size_t tool_index = 0;             ///< into `Scene::tools`
-  detection::RigidBody body;              ///< sensor layout in the tool frame (from the scene)
-  std::vector<std::size_t> sensor_index;  ///< per body sensor: index into `SimulatedWorld::em_sensors()`
-  bool has_optical = false;               ///< the tool has LEDs
+  detection::RigidBody body;              ///< `detection::rigid_body_of(tool)`
+  std::vector<std::size_t> sensor_index;  ///< per body sensor: its channel, an index into `SimulatedWorld::em_sensors()`
   std::uint32_t active = 0;               ///< bit k: detector k runs on this body
   std::array<double, kDetectorCount> false_alarm_share{};  ///< noise-model rate given to each active detector
 };

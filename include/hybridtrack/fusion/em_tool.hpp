@@ -4,7 +4,8 @@
 ///
 /// Pose. Three or more sensors with positions: the weighted rigid fit of the sensor layout
 /// (`registration::fit_rigid_weighted`, weights 1 / sigma_i^2 from the noise model). Fewer:
-/// the pose of the sensor nearest the emitter that has an orientation,
+/// the pose of the sensor nearest the emitter that has an orientation (only when the layout
+/// gives the sensors' orientations on the tool),
 /// T_ref_tool = T_ref_sensor T_tool_sensor^-1.
 ///
 /// Noise (per axis, at the tool origin). Fit: sigma^2 = (1 / sum w_i) (1 + d^2 / s^2), d the
@@ -25,16 +26,9 @@
 #include "hybridtrack/detection/combined_detector.hpp"
 #include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/detection/noise_model.hpp"
+#include "hybridtrack/fusion/em_input.hpp"
 
 namespace hybridtrack::fusion {
-
-/// One sensor's corrected reading, as the engine hands it over.
-struct EmSensorInput {
-  /// Ok: corrected inside the calibrated volume; OutOfVolume: registered but not corrected;
-  /// anything else: no usable position.
-  TrackingStatus status = TrackingStatus::Invalid;
-  detection::SensorReading reading;  ///< position/orientation in the reference frame, range, device quality
-};
 
 /// The tool pose from one EM cycle.
 struct EmToolMeasurement {
@@ -74,6 +68,7 @@ class EmToolMeasurer {
   EmToolMeasurer() = default;
   std::vector<Eigen::Vector3d> p_tool_sensor_;
   std::vector<Pose> T_sensor_tool_;
+  bool layout_has_orientations_ = false;  ///< the body gives R_tool_sensor: one sensor can pose the tool
   detection::NoiseModel noise_;
   std::unique_ptr<detection::CombinedDetector> detectors_;
   std::vector<detection::SensorReading> readings_;  ///< scratch for the detectors

@@ -9,7 +9,10 @@
 ///     finite and of unit norm within kTextRotationTolerance (normalised on reading).
 ///   distance only (two sensors whose separation is all that is known):
 ///     { "name": "Plate", "sensors": ["s1", "s2"], "pair_distance_mm": 103.0 }
-///     read as positions (0,0,0) and (d,0,0) with `distance_only` set.
+///     read as positions (0,0,0) and (d,0,0).
+/// Read as a `ToolDefinition` without an optical part: sensor k has channel k + 1, its
+/// T_tool_sensor from position and orientation (`orientation_known` false without one). A
+/// tool file (`io/tool_file.hpp`) describes the same body and more.
 /// `name` is optional (default "body"); sensor names are non-empty and unique; a body has
 /// at least 2 sensors. Unknown keys (top level or in a sensor) are errors naming the key.
 
@@ -22,22 +25,13 @@
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/pose.hpp"
+#include "hybridtrack/core/tool_definition.hpp"
 
 namespace hybridtrack::io {
 
-/// The known geometry of a rigid body carrying several EM sensors.
-struct BodyDescription {
-  std::string name;                                  ///< body name ("Plate"); "body" when not given
-  std::vector<std::string> sensors;                  ///< sensor names, in file order
-  std::vector<Eigen::Vector3d> p_sensor_in_body_mm;  ///< each sensor's position in the body frame (mm)
-  std::vector<Eigen::Quaterniond> q_body_sensor;     ///< each sensor's R_body_sensor (unit); empty when not given
-  /// Only the distance between the two sensors is known: positions are (0,0,0), (d,0,0).
-  bool distance_only = false;
-};
-
 /// Reads a body file; errors name the file.
-[[nodiscard]] Result<BodyDescription> read_body_file(const std::filesystem::path& path);
+[[nodiscard]] Result<ToolDefinition> read_body_file(const std::filesystem::path& path);
 /// Parses body JSON; `source_name` (e.g. the file name) is named in every error.
-[[nodiscard]] Result<BodyDescription> parse_body_json(std::string_view text, std::string_view source_name);
+[[nodiscard]] Result<ToolDefinition> parse_body_json(std::string_view text, std::string_view source_name);
 
 }  // namespace hybridtrack::io
