@@ -66,7 +66,7 @@ hybridtrack_test(fusion_test
 hybridtrack_test(io_test
   SOURCES io/csv_table_test.cpp io/plus_sequence_test.cpp io/point_pairs_csv_test.cpp
           io/pose_series_test.cpp io/calibration_csv_test.cpp io/sensor_recording_csv_test.cpp
-          io/body_file_test.cpp io/tool_file_test.cpp
+          io/body_file_test.cpp io/tool_file_test.cpp io/plus_device_test.cpp
           io/sequence_writer_test.cpp io/recording_test.cpp io/ndi_track_export_test.cpp io/device_csv_test.cpp
           support/allocation_probe.cpp
   DEPS hybridtrack::io fmt::fmt)

@@ -8,6 +8,7 @@ hybridtrack_module(io
     sequence_writer.cpp
     recording.cpp
     recording_reader.cpp
+    plus_device.cpp
     plus_import.cpp
     point_pairs_csv.cpp
     pose_series.cpp

@@ -79,14 +79,15 @@ void RunConfigReader::read_devices(const TomlTable& table, RunConfig& config) co
 void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) const {
   check_keys(table, {"driver", "latency_s", "port", "tcp", "baud", "error_mm", "birds", "format", "scale_in",
                      "hemisphere", "acquisition", "tool_files", "reply", "file", "file_format", "counter_rate_hz",
-                     "time_offset_s"});
+                     "time_offset_s", "plus_frame", "plus_transforms"});
   read_choice(table, "driver", {"sim", "fob", "ndi", "replay"}, config.driver);
   config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
   config.error_mm = optional_number(table, "error_mm", Domain::Positive);
   read_string(table, "port", true, config.port);
   read_string(table, "tcp", true, config.tcp);
   read_string(table, "file", true, config.file);
-  read_choice(table, "file_format", {"recording", "device-csv", "ndi-track"}, config.file_format);
+  read_choice(table, "file_format", {"recording", "device-csv", "ndi-track", "plus"}, config.file_format);
+  read_string(table, "plus_frame", true, config.plus_frame);
   config.counter_rate_hz = optional_number(table, "counter_rate_hz", Domain::Positive);
   read_number(table, "time_offset_s", Domain::Any, config.time_offset_s);
   if (const std::optional<std::int64_t> baud = optional_integer(table, "baud", 50, 4'000'000)) {
@@ -104,6 +105,15 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   read_choice(table, "hemisphere", {"forward", "aft", "upper", "lower", "left", "right"}, config.hemisphere);
   read_choice(table, "acquisition", {"stream", "point"}, config.acquisition);
   read_choice(table, "reply", {"bx", "tx"}, config.reply);
+  if (const toml::node* node = find(table, "plus_transforms")) {
+    const std::string path = key_path_child(table.path, "plus_transforms");
+    const toml::array* array = node->as_array();
+    if (array == nullptr) fail_type(*node, path, "an array of transform names (\"StylusToTracker\")");
+    config.plus_transforms.clear();
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      config.plus_transforms.push_back(non_empty_string((*array)[i], key_path_element(path, i)));
+    }
+  }
   if (const toml::node* node = find(table, "tool_files")) {
     const std::string path = key_path_child(table.path, "tool_files");
     const toml::array* array = node->as_array();
@@ -137,6 +147,8 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   only_for("file_format", {"replay"});
   only_for("counter_rate_hz", {"replay"});
   only_for("time_offset_s", {"replay"});
+  only_for("plus_frame", {"replay"});
+  only_for("plus_transforms", {"replay"});
   const auto missing = [&](std::string_view what) {
     fail_at(ErrorCode::InvalidArgument, table.line, table.path, fmt::format("driver \"{}\" needs {}", config.driver, what));
   };
@@ -145,6 +157,17 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   if (config.driver == "replay" && config.file.empty()) missing("file (a recording)");
   if (config.driver == "replay" && config.file_format == "ndi-track" && !config.counter_rate_hz) {
     missing("counter_rate_hz for an ndi-track file (the export has no clock: Polaris 60, Aurora 320)");
+  }
+  if (config.driver == "replay" && config.file_format == "plus" && config.plus_frame.empty()) {
+    missing("plus_frame for a plus file (the device's ToolReferenceFrame: its transforms are <Tool>To<plus_frame>)");
+  }
+  if (config.file_format != "plus") {
+    for (const std::string_view key : {"plus_frame", "plus_transforms"}) {
+      if (const toml::node* node = find(table, key)) {
+        fail_at(ErrorCode::InvalidArgument, toml_line(*node), key_path_child(table.path, key),
+                fmt::format("only for file_format \"plus\", but file_format is \"{}\"", config.file_format));
+      }
+    }
   }
 }
 

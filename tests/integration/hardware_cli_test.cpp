@@ -359,4 +359,128 @@ TEST_F(Hardware, AnNdiEmulatorOverTcpServesAVegaClient) {
   EXPECT_THAT(vega.output(), HasSubstr("client 127.0.0.1:"));
 }
 
+
+/// A device CSV (`collect` output: t,sensor,status,x,y,z,qw,qx,qy,qz,...) as rows.
+struct CsvRow {
+  double t = 0.0;
+  int sensor = 0;
+  std::string status;
+  double x = 0, y = 0, z = 0, qw = 1, qx = 0, qy = 0, qz = 0;
+  bool em = false;
+};
+std::vector<CsvRow> read_device_rows(const std::string& path, bool em) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<CsvRow> rows;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');) cells.push_back(cell);
+    if (cells.size() < 10) continue;
+    CsvRow r;
+    r.t = std::stod(cells[0]);
+    r.sensor = std::stoi(cells[1]);
+    r.status = cells[2];
+    if (r.status == "OK") {
+      r.x = std::stod(cells[3]), r.y = std::stod(cells[4]), r.z = std::stod(cells[5]);
+      r.qw = std::stod(cells[6]), r.qx = std::stod(cells[7]), r.qy = std::stod(cells[8]), r.qz = std::stod(cells[9]);
+    }
+    r.em = em;
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+/// The 16 numbers of the pose of `r` (row-major 4x4), as PLUS writes a transform.
+std::string plus_matrix(const CsvRow& r) {
+  const double w = r.qw, x = r.qx, y = r.qy, z = r.qz;
+  const double m[3][3] = {{1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)},
+                          {2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)},
+                          {2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)}};
+  const double t[3] = {r.x, r.y, r.z};
+  std::string out;
+  char cell[48];
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      std::snprintf(cell, sizeof cell, "%.9f ", m[i][j]);
+      out += cell;
+    }
+    std::snprintf(cell, sizeof cell, "%.6f ", t[i]);
+    out += cell;
+  }
+  return out + "0 0 0 1";
+}
+
+/// The PLUS name PlusServer would give a channel: optical tools `Tool<k>ToTracker`, EM
+/// sensors `Sensor<k>ToEMTracker`.
+std::string plus_name(bool em, int channel) {
+  return (em ? "Sensor" : "Tool") + std::to_string(channel) + (em ? "ToEMTracker" : "ToTracker");
+}
+
+// A PLUS sequence file with both trackers' transforms on one clock, as PlusServer records a
+// Polaris and an Aurora (ToolReferenceFrame "Tracker" and "EMTracker"): replayed with
+// `file_format = "plus"` for both devices it gives what the session's own device files give.
+TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
+  const std::string session = session_dir("fob");
+  std::vector<CsvRow> rows = read_device_rows(session + "/optical.csv", false);
+  const std::vector<CsvRow> em = read_device_rows(session + "/em.csv", true);
+  rows.insert(rows.end(), em.begin(), em.end());
+  std::stable_sort(rows.begin(), rows.end(), [](const CsvRow& a, const CsvRow& b) { return a.t < b.t; });
+  ASSERT_GT(rows.size(), 10000u);
+  // One PLUS frame per device cycle (the rows of one device with one time).
+  std::string frames;
+  std::vector<int> optical_channels, em_channels;
+  std::size_t frame = 0;
+  for (std::size_t i = 0; i < rows.size(); ++frame) {
+    char key[32];
+    std::snprintf(key, sizeof key, "Seq_Frame%04zu_", frame);
+    std::size_t k = i;
+    for (; k < rows.size() && rows[k].t == rows[i].t && rows[k].em == rows[i].em; ++k) {
+      const CsvRow& r = rows[k];
+      std::vector<int>& channels = r.em ? em_channels : optical_channels;
+      if (std::find(channels.begin(), channels.end(), r.sensor) == channels.end()) channels.push_back(r.sensor);
+      const std::string name = plus_name(r.em, r.sensor);
+      frames += std::string(key) + name + "Transform = " + plus_matrix(r) + "\n";
+      frames += std::string(key) + name + "TransformStatus = " + (r.status == "OK" ? "OK" : "MISSING") + "\n";
+    }
+    char stamp[64];
+    std::snprintf(stamp, sizeof stamp, "Timestamp = %.9f\n", rows[i].t);
+    frames += std::string(key) + stamp;
+    i = k;
+  }
+  write("both.igs.mha", "ObjectType = Image\nNDims = 3\nDimSize = 0 0 " + std::to_string(frame) +
+                            "\nElementType = MET_UCHAR\n" + frames + "ElementDataFile = LOCAL\n");
+  std::sort(optical_channels.begin(), optical_channels.end());
+  std::sort(em_channels.begin(), em_channels.end());
+  const auto transforms = [](bool is_em, const std::vector<int>& channels) {
+    // Channel k is the k-th listed transform: list them by channel, 1, 2, ...
+    std::string list;
+    for (int c = 1; c <= channels.back(); ++c) list += (c > 1 ? ", \"" : "\"") + plus_name(is_em, c) + "\"";
+    return "[" + list + "]";
+  };
+  const std::string tail = "[server]\nport = 0\n" + session_files();
+  write("plus.toml", "[devices.optical]\ndriver = \"replay\"\nfile = \"both.igs.mha\"\nfile_format = \"plus\"\n"
+                     "plus_frame = \"Tracker\"\nplus_transforms = " + transforms(false, optical_channels) +
+                     "\n[devices.em]\ndriver = \"replay\"\nfile = \"both.igs.mha\"\nfile_format = \"plus\"\n"
+                     "plus_frame = \"EMTracker\"\nplus_transforms = " + transforms(true, em_channels) + "\n" + tail);
+  write("csv.toml", "[devices.optical]\ndriver = \"replay\"\nfile = \"" + session + "/optical.csv\"\n"
+                    "file_format = \"device-csv\"\n[devices.em]\ndriver = \"replay\"\nfile = \"" + session +
+                    "/em.csv\"\nfile_format = \"device-csv\"\n" + tail);
+  nlohmann::json summaries[2];
+  const char* names[2] = {"plus", "csv"};
+  for (int k = 0; k < 2; ++k) {
+    const auto r = run(std::string("run --config ") + path(std::string(names[k]) + ".toml") +
+                       " --speed 20 --view none --summary-json " + path(std::string(names[k]) + ".json"));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    summaries[k] = read_json(std::string(names[k]) + ".json");
+  }
+  for (const char* role : {"optical", "em"}) {
+    EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
+  }
+  for (const char* tool : {"Reference", "Stylus"}) {
+    EXPECT_GT(summaries[0]["tools"][tool]["ok_share"].get<double>(), 0.9) << tool;
+  }
+}
+
 }  // namespace

@@ -502,6 +502,24 @@ TEST(RunConfigDevices, RefusesInconsistentDeviceSectionsNamingTheKey) {
               ::testing::HasSubstr("devices.em.birds: must be from 1 to 14, got 15"));
   EXPECT_THAT(error_of("[devices.em]\ndriver = \"serial\"\n"), ::testing::HasSubstr("devices.em.driver: must be one of"));
   EXPECT_THAT(error_of("[devices.optical]\ndriver = \"replay\"\n"), ::testing::HasSubstr("needs file"));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"replay\"\nfile = \"a.mha\"\nfile_format = \"plus\"\n"),
+              ::testing::HasSubstr("devices.em: driver \"replay\" needs plus_frame for a plus file"));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"replay\"\nfile = \"a.csv\"\nfile_format = \"device-csv\"\n"
+                       "plus_frame = \"EMTracker\"\n"),
+              ::testing::HasSubstr("line 5: devices.em.plus_frame: only for file_format \"plus\""));
+  EXPECT_THAT(error_of("[devices.em]\ndriver = \"replay\"\nfile = \"a.mha\"\nfile_format = \"plus\"\n"
+                       "plus_frame = \"EMTracker\"\nplus_transforms = \"Sensor1ToEMTracker\"\n"),
+              ::testing::HasSubstr("devices.em.plus_transforms: expected an array of transform names"));
+}
+
+TEST(RunConfigDevices, APlusFileDeviceNamesItsFrameAndTransforms) {
+  auto c = parse_run_config("[devices.em]\ndriver = \"replay\"\nfile = \"both.igs.mha\"\nfile_format = \"plus\"\n"
+                            "plus_frame = \"EMTracker\"\nplus_transforms = [\"TipToEMTracker\", \"TailToEMTracker\"]\n",
+                            "hw.toml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->em.file_format, "plus");
+  EXPECT_EQ(c->em.plus_frame, "EMTracker");
+  EXPECT_EQ(c->em.plus_transforms, (std::vector<std::string>{"TipToEMTracker", "TailToEMTracker"}));
 }
 
 }  // namespace

@@ -64,10 +64,16 @@ struct DeviceConfig {
   std::string reply = "bx";             ///< tracking reply: "bx" (binary) or "tx" (text)
   // Replay
   std::string file;  ///< replay: the recording
-  /// replay: what `file` is: "recording" (`hybridtrack run --record`, or a PLUS file),
-  /// "device-csv" (one device's samples, `hybridtrack collect` or `decode` output) or
-  /// "ndi-track" (an NDI Track / ToolBox export: its k-th tool is channel k + 1).
+  /// replay: what `file` is: "recording" (`hybridtrack run --record`, or a PLUS file read as
+  /// optical only), "device-csv" (one device's samples, `hybridtrack collect` or `decode`
+  /// output), "ndi-track" (an NDI Track / ToolBox export: its k-th tool is channel k + 1) or
+  /// "plus" (this device's transforms of a PLUS file made elsewhere, `io/plus_device.hpp`).
   std::string file_format = "recording";
+  /// replay, plus: the device's ToolReferenceFrame ("Tracker"): its transforms are
+  /// `<Tool>To<plus_frame>`.
+  std::string plus_frame;
+  /// replay, plus: its transforms in channel order; empty: every `*To<plus_frame>`, sorted.
+  std::vector<std::string> plus_transforms;
   /// replay, ndi-track: the device's frame-counter rate (Hz; Polaris 60, Aurora 320): the
   /// export has no clock of its own.
   std::optional<double> counter_rate_hz;
