@@ -1,8 +1,8 @@
 // `hybridtrack replay FILE`: feeds a recording back through the fusion pipeline, at the
 // recorded speed (`--speed 1`), faster, or as fast as possible (`--speed 0`), optionally
 // serving the poses over OpenIGTLink (`--serve`) as a live run would. A hybridtrack
-// recording (`run --record`) is re-run with its scenario's tools and the calibration and
-// fusion settings given now (`--calibration`, `--mode`, `--config`), and the poses served
+// recording (`run --record`) is re-run with its scenario's tools (of real devices: the tool
+// files and calibration of `--config`) and the calibration and fusion settings given now (`--calibration`, `--mode`, `--config`), and the poses served
 // now are compared with those recorded: the same settings give the same poses and statuses.
 // A PLUS file recorded by other software is imported as optical-only tracking. `--repeat N`
 // plays the recording N times back to back, each pass's times shifted past the last one's
@@ -63,37 +63,53 @@ struct ReplayEngine {
   io::RecordingInfo info;  ///< for a new recording
 };
 
-/// A hybridtrack recording: the scenario's tools with the calibration and settings of now.
+/// A hybridtrack recording with the calibration and settings of now: of a simulated session,
+/// its scenario's tools; of real devices, the tool files and calibration of `--config` (the
+/// configuration of the devices it recorded; their drivers are not opened).
 std::expected<ReplayEngine, int> engine_for_recording(const io::Recording& recording, const ReplayArgs& a) {
   auto loaded = load_run_config(a.config);
   if (!loaded) return std::unexpected(loaded.error());
   session::RunConfig config = std::move(*loaded);
   const io::RecordingInfo& info = recording.info;
-  if (info.scenario.empty()) {
-    fmt::print(stderr, "error: {}: the recording names no scenario to take the tools' layout from\n", a.file);
+  const bool of_devices = info.scenario.empty();
+  if (of_devices && config.optical.driver == "sim" && config.em.driver == "sim") {
+    fmt::print(stderr,
+               "error: {}: a recording of real devices names no scenario: give the run configuration of the devices "
+               "it recorded (--config, e.g. the run.toml `hybridtrack calibrate-session` wrote, with tools.files and "
+               "calibration.file)\n",
+               a.file);
     return std::unexpected(kExitInputError);
   }
-  config.simulation.scenario = info.scenario;
-  config.simulation.seed = info.seed;
-  config.tools.track.clear();
-  for (const io::RecordingTool& tool : info.tools) config.tools.track.push_back(tool.name);
+  if (!of_devices) {
+    config.simulation.scenario = info.scenario;
+    config.simulation.seed = info.seed;
+    config.tools.track.clear();
+    for (const io::RecordingTool& tool : info.tools) config.tools.track.push_back(tool.name);
+  }
   config.fusion.mode = a.mode ? *a.mode : info.mode;
   config.fusion.reference = info.reference == "Tracker" ? "optical" : info.reference;
   if (a.calibration) config.calibration.file = *a.calibration;
   auto setup = prepare_run(config);
   if (!setup) return std::unexpected(setup.error());
+  const std::string tools_from =
+      of_devices ? std::string("the configuration's tool files") : fmt::format("scenario '{}'", info.scenario);
+  if (setup->session.tools.size() != info.tools.size()) {
+    fmt::print(stderr, "error: {}: the recording has {} tools, {} {}\n", a.file, info.tools.size(), tools_from,
+               setup->session.tools.size());
+    return std::unexpected(kExitInputError);
+  }
   for (std::size_t k = 0; k < info.tools.size(); ++k) {
     const ToolDefinition& now = setup->session.tools[k];
     const io::RecordingTool& then = info.tools[k];
-    if (now.name != then.name || optical_channel(now) != then.optical_id || em_channels(now) != then.em_ids) {
-      fmt::print(stderr, "error: {}: tool '{}' of the recording has other device ids than in scenario '{}'\n", a.file,
-                 then.name, info.scenario);
+    if (!io::same_channels(then, now)) {
+      fmt::print(stderr, "error: {}: tool {} of the recording is '{}' with other channels than in {} ('{}')\n",
+                 a.file, k + 1, then.name, tools_from, now.name);
       return std::unexpected(kExitInputError);
     }
   }
   if (setup->options.optical_device != info.optical_device || setup->options.em_device != info.em_device) {
-    fmt::print(stderr, "error: {}: device ids {}/{} differ from the scenario's {}/{}\n", a.file, info.optical_device,
-               info.em_device, setup->options.optical_device, setup->options.em_device);
+    fmt::print(stderr, "error: {}: device ids {}/{} differ from {}/{} of {}\n", a.file, info.optical_device,
+               info.em_device, setup->options.optical_device, setup->options.em_device, tools_from);
     return std::unexpected(kExitInputError);
   }
   ReplayEngine e;

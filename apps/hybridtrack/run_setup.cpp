@@ -189,7 +189,7 @@ io::RecordingInfo recording_info(const RunSetup& setup) {
   info.optical_device = setup.options.optical_device;
   info.em_device = setup.options.em_device;
   for (const ToolDefinition& tool : setup.session.tools) {
-    info.tools.push_back(io::RecordingTool{tool.name, optical_channel(tool), em_channels(tool)});
+    info.tools.push_back(io::recording_tool(tool));
   }
   return info;
 }

@@ -384,4 +384,12 @@ std::size_t RecordingWriter::frames() const noexcept {
   return writer_.frames() + (sample_frame_open_ ? 1 : 0);
 }
 
+RecordingTool recording_tool(const ToolDefinition& tool) {
+  return RecordingTool{tool.name, optical_channel(tool), em_channels(tool)};
+}
+
+bool same_channels(const RecordingTool& recorded, const ToolDefinition& tool) {
+  return recording_tool(tool) == recorded;
+}
+
 }  // namespace hybridtrack::io

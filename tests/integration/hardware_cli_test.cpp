@@ -483,4 +483,31 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
   }
 }
 
+// A recording of a run on real (here replayed) devices names no scenario: `replay` takes the
+// tools and calibration from the devices' run configuration and serves what was served.
+TEST_F(Hardware, ARecordingOfRealDevicesReplaysWithItsToolFiles) {
+  const std::string session = session_dir("fob");
+  write("csv.toml", "[devices.optical]\ndriver = \"replay\"\nfile = \"" + session + "/optical.csv\"\n"
+                    "file_format = \"device-csv\"\n[devices.em]\ndriver = \"replay\"\nfile = \"" + session +
+                    "/em.csv\"\nfile_format = \"device-csv\"\n[server]\nport = 0\n" + session_files());
+  auto r = run("run --config " + path("csv.toml") + " --speed 20 --duration 20 --view none --record " +
+               path("rec.igs.mha"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run("replay " + path("rec.igs.mha") + " --speed 0");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("a recording of real devices names no scenario: give the run configuration"));
+  r = run("replay " + path("rec.igs.mha") + " --speed 0 --config " + path("csv.toml") + " --summary-json " +
+          path("replay.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json s = read_json("replay.json");
+  EXPECT_GT(s["compared_poses"].get<int>(), 1000) << s.dump();
+  EXPECT_EQ(s["status_differs"].get<int>(), 0) << s.dump();
+  EXPECT_LT(s["max_position_difference_mm"].get<double>(), 1e-6) << s.dump();
+  // Tool files for other tools than recorded are refused.
+  write("one.toml", replaced(read("csv.toml"), session + "/tools/reference.toml\", \"", ""));
+  r = run("replay " + path("rec.igs.mha") + " --speed 0 --config " + path("one.toml"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("the recording has 2 tools, the configuration's tool files 1"));
+}
+
 }  // namespace

@@ -45,19 +45,28 @@
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/core/sample.hpp"
+#include "hybridtrack/core/tool_definition.hpp"
 #include "hybridtrack/core/tool_pose.hpp"
 #include "hybridtrack/io/plus_sequence.hpp"
 #include "hybridtrack/io/sequence_writer.hpp"
 
 namespace hybridtrack::io {
 
-/// One tool of a recorded session.
+/// What a recording says about one of its tools: which channels of the devices' samples are
+/// its (header `HybridtrackTools`). Not a tool definition: a recording stores no sensor
+/// layout, so replaying it takes the `ToolDefinition`s from the scenario or the tool files
+/// and checks them against this (`same_channels`).
 struct RecordingTool {
   std::string name;                         ///< "Stylus" (letters and digits only)
-  std::optional<std::uint32_t> optical_id;  ///< its handle in the optical device's samples
-  std::vector<std::uint32_t> em_ids;        ///< its EM sensors' ids, in body order
+  std::optional<std::uint32_t> optical_id;  ///< its optical channel (`ToolOpticalPart::channel`)
+  std::vector<std::uint32_t> em_ids;        ///< its EM sensors' channels, in sensor order
   friend bool operator==(const RecordingTool&, const RecordingTool&) = default;
 };
+
+/// The channels of `tool` as a recording names them.
+[[nodiscard]] RecordingTool recording_tool(const ToolDefinition& tool);
+/// `recorded` names the tool `tool` with the same channels.
+[[nodiscard]] bool same_channels(const RecordingTool& recorded, const ToolDefinition& tool);
 
 /// What a recording says about its session.
 struct RecordingInfo {
