@@ -182,6 +182,7 @@ hybridtrack_test(devices_test
     devices/capture_log_test.cpp
     devices/fob_protocol_test.cpp
     devices/ndi_protocol_test.cpp
+    devices/ndi_version_test.cpp
     devices/ndi_capture_test.cpp
     devices/capture_decoder_test.cpp
     devices/transport_test.cpp

@@ -348,10 +348,14 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
 
   field::DeviceFigures em;
   em.kind = em_kind;
+  em.model = meta["devices"]["em"].value("model", "");
+  em.serial = meta["devices"]["em"].value("serial", "");
   em.em_jitter = law;
   em.jitter_mm = field::DeviceFigure{summarize(em_sd).median, std::numeric_limits<double>::quiet_NaN(), true, em_sd.size()};
   field::DeviceFigures optical;
   optical.kind = optical_kind;
+  optical.model = meta["devices"]["optical"].value("model", "");
+  optical.serial = meta["devices"]["optical"].value("serial", "");
   optical.jitter_mm = field::DeviceFigure{summarize(opt_sd).median, std::numeric_limits<double>::quiet_NaN(), true,
                                           opt_sd.size()};
   optical.latency_s = field::DeviceFigure{optical_latency_s, std::numeric_limits<double>::quiet_NaN(),

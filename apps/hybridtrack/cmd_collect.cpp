@@ -264,6 +264,12 @@ int run_collect(const CollectArgs& a) {
                                                                       : nlohmann::json(nullptr)}}},
                   {"em", {{"kind", session::device_kind(config.em)},
                           {"latency_s", config.em.latency_s ? nlohmann::json(*config.em.latency_s) : nlohmann::json(nullptr)}}}};
+  // What each device said it is (empty where its protocol does not tell).
+  for (std::size_t k = 0; k < runners.size(); ++k) {
+    const devices::DeviceIdentity& id = runners[k]->identity();
+    j["devices"][run_devices.devices[k].role]["model"] = id.model;
+    j["devices"][run_devices.devices[k].role]["serial"] = id.serial;
+  }
   nlohmann::json devices_json = nlohmann::json::array();
   for (std::size_t k = 0; k < runners.size(); ++k) {
     const devices::TrackerRunnerCounts c = runners[k]->counts();

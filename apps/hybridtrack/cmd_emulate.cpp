@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <exception>
 #include <string>
 #include <thread>
 #include <variant>
@@ -42,6 +43,7 @@ struct EmulateArgs {
   std::vector<std::string> faults;
   std::optional<double> duration_s;
   std::optional<double> epoch_s;
+  std::string serial;  ///< the serial number the device reports; empty: the emulator's default
 };
 
 /// A fault and the emulator time it is injected at.
@@ -125,10 +127,34 @@ int emulate(const EmulateArgs& a) {
   std::unique_ptr<devices::FobEmulator> fob_emulator;
   std::unique_ptr<devices::NdiEmulator> ndi_emulator;
   if (fob) {
-    fob_emulator = std::make_unique<devices::FobEmulator>(**source);
+    devices::FobEmulatorOptions options;
+    if (!a.serial.empty()) {
+      unsigned long n = 0;
+      std::size_t used = 0;
+      try {
+        n = std::stoul(a.serial, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != a.serial.size() || n < 1 || n > 65535) {
+        fmt::print(stderr, "error: --serial {}: a Flock of Birds' serial number is a number from 1 to 65535\n",
+                   a.serial);
+        return kExitUsage;
+      }
+      options.serial_number = static_cast<std::uint16_t>(n);
+    }
+    fob_emulator = std::make_unique<devices::FobEmulator>(**source, options);
   } else {
     devices::NdiEmulatorOptions options;
     options.kind = aurora ? devices::NdiDeviceKind::Aurora : devices::NdiDeviceKind::Polaris;
+    if (!a.serial.empty()) {
+      if (a.serial.find_first_of("\r\n") != std::string::npos) {
+        fmt::print(stderr, "error: --serial: must be one line\n");
+        return kExitUsage;
+      }
+      options.version = fmt::format("{} emulator\nNDI S/N: {}\nhybridtrack NDI Combined API emulator 1.0",
+                                    aurora ? "Aurora" : "Polaris", a.serial);
+    }
     options.line_events = false;  // the driver is another process: a pty cannot carry its baud changes
     ndi_emulator = std::make_unique<devices::NdiEmulator>(**source, options);
   }
@@ -260,6 +286,9 @@ void add_emulate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--fault", args->faults,
                   "Inject KIND[:N]@T at T s: drop-bytes:N, bad-crc:N (NDI), garbage:N, stall:MS, unplug:MS (repeatable)");
   cmd->add_option("--duration", args->duration_s, "Stop after S seconds")->check(positive_number());
+  cmd->add_option("--serial", args->serial,
+                  "Serial number the device reports (fob: 1-65535, default 1001; NDI: the VER reply's S/N, default "
+                  "P9-00001 / A9-00001)");
   cmd->add_option("--epoch", args->epoch_s,
                   "UTC time (s) that is scene time 0, to share one scene clock between emulators (default: now)");
   cmd->callback([args, &exit_code] { exit_code = emulate(*args); });

@@ -27,6 +27,7 @@
 #include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/devices/drivers/tracker_runner.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
+#include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "hybridtrack/simdevices/sim_session.hpp"
@@ -290,8 +291,22 @@ int run_live(const RunArgs& a) {
           if (!feeding.load(std::memory_order_acquire)) return;
           for (const Sample& s : f) (void)pipeline.push(d.to_engine(s));
         }));
-    if (auto started = runners.back()->start(); !started) {
+    Result<void> started = runners.back()->start();
+    if (started && (d.driver == "fob" || d.driver == "ndi")) {
+      // The device must be the one the calibration was made with.
+      const devices::DeviceIdentity& id = runners.back()->identity();
+      started = session::check_device_identity(d.role, id.model, id.serial, setup.calibration.calibration,
+                                               config.calibration.file);
+      if (started) {
+        fmt::print("device {}: {}{}\n", d.role, id.model.empty() ? "model not reported" : id.model,
+                   id.serial.empty() ? ", no serial number reported" : ", serial " + id.serial);
+      } else {
+        fmt::print(stderr, "error: {}\n", started.error().message);
+      }
+    } else if (!started) {
       fmt::print(stderr, "error: devices.{}: {}\n", d.role, started.error().message);
+    }
+    if (!started) {
       for (auto& r : runners) r->stop();
       pipeline.stop();
       (void)session_out.stop();

@@ -16,6 +16,7 @@ hybridtrack_module(devices
     protocol/ndi_text_tracking.cpp
     protocol/ndi_binary_tracking.cpp
     protocol/ndi_sample.cpp
+    protocol/ndi_version.cpp
     protocol/fob_capture_decoder.cpp
     protocol/ndi_capture_decoder.cpp
     transport/fd_io.cpp

@@ -76,8 +76,8 @@ NdiEmulator::NdiEmulator(EmulatorSource& source, NdiEmulatorOptions options)
     : source_(source), options_(std::move(options)), period_s_(source.period_s()), t0_(SteadyClock::now()) {
   if (options_.version.empty()) {
     options_.version = options_.kind == NdiDeviceKind::Polaris
-                           ? "Polaris emulator\nhybridtrack NDI Combined API emulator 1.0"
-                           : "Aurora emulator\nhybridtrack NDI Combined API emulator 1.0";
+                           ? "Polaris emulator\nNDI S/N: P9-00001\nhybridtrack NDI Combined API emulator 1.0"
+                           : "Aurora emulator\nNDI S/N: A9-00001\nhybridtrack NDI Combined API emulator 1.0";
   }
   if (!(period_s_ > 0.0) || !std::isfinite(period_s_)) period_s_ = 1.0 / 60.0;
   std::lock_guard lock(state_mutex_);

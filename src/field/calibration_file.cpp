@@ -117,6 +117,7 @@ json device_figures_json(const std::optional<DeviceFigures>& d) {
   if (!d) return nullptr;
   const EmJitterLaw& e = d->em_jitter;
   return json{{"kind", d->kind},
+              {"model", d->model},
               {"serial", d->serial},
               {"latency_s", device_figure_json(d->latency_s)},
               {"jitter_mm", device_figure_json(d->jitter_mm)},
@@ -143,6 +144,11 @@ Result<std::optional<DeviceFigures>> device_figures_from_json(const json& device
   auto serial = jf::string_at(d, "serial", path);
   if (!serial) return std::unexpected(serial.error());
   out.serial = *serial;
+  if (d.contains("model")) {  // written since version 2 files name the model
+    auto model = jf::string_at(d, "model", path);
+    if (!model) return std::unexpected(model.error());
+    out.model = *model;
+  }
   auto latency = device_figure_from_json(d, "latency_s", path);
   if (!latency) return std::unexpected(latency.error());
   out.latency_s = *latency;

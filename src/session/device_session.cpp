@@ -194,4 +194,24 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
   return s;
 }
 
+Result<void> check_device_identity(std::string_view role, std::string_view model, std::string_view serial,
+                                   const field::Calibration& calibration, std::string_view calibration_file) {
+  const std::optional<field::DeviceFigures>& f = role == "em" ? calibration.em_figures : calibration.optical_figures;
+  if (!f || f->serial.empty() || f->serial == serial) return {};
+  const std::string made_with =
+      f->model.empty() ? fmt::format("serial {}", f->serial) : fmt::format("{} serial {}", f->model, f->serial);
+  if (serial.empty()) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("devices.{}: the connected device{} reports no serial number, but calibration.file {} "
+                            "was made with {}: {}",
+                            role, model.empty() ? "" : fmt::format(" ({})", model), calibration_file, made_with,
+                            kHowToCalibrate));
+  }
+  return fail(ErrorCode::InvalidArgument,
+              fmt::format("devices.{}: the connected device{} is serial {}, but calibration.file {} was made with "
+                          "{}: {}",
+                          role, model.empty() ? "" : fmt::format(" ({})", model), serial, calibration_file, made_with,
+                          kHowToCalibrate));
+}
+
 }  // namespace hybridtrack::session

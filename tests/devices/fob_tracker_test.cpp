@@ -420,6 +420,9 @@ TEST(FobTracker, StopThenStartStreamsAgain) {
   auto t = make_tracker(
       driver_options(rig.pair.slave_path(), 1, FobRecordFormat::PositionQuaternion, FobPositionScale::Inches36));
   ASSERT_TRUE(t->open());
+  EXPECT_EQ(t->identity().serial, "1001");  // the emulator's master bird
+  EXPECT_EQ(t->identity().model, t->device_info().model);
+  EXPECT_FALSE(t->identity().model.empty());
   ASSERT_TRUE(t->start());
   std::vector<Frame> frames = read_frames(*t, 4);
   ASSERT_TRUE(t->stop());

@@ -405,6 +405,8 @@ TEST(NdiTrackerEndToEnd, PolarisBxOverAPtyMatchesTheEmulatorFrameForFrame) {
   EXPECT_TRUE(saw_line_event(rig.emulator().line_events(), {LineEvent::Kind::Baud, 115200}));  // COMM happened
   EXPECT_EQ(rig.emulator().device_baud(), 115200);
   EXPECT_NE(tracker->version().find("Polaris emulator"), std::string::npos);
+  EXPECT_EQ(tracker->identity().model, "Polaris emulator");
+  EXPECT_EQ(tracker->identity().serial, "P9-00001");
 
   ASSERT_TRUE(tracker->start().has_value());
   Checker checker(rig.log(), kNdiPolarisRmsMm, true, kBxTolerance);

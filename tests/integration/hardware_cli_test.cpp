@@ -242,6 +242,20 @@ TEST_F(Hardware, TheWorkflowRunsOnAnAuroraAndAPolaris) {
 // Real devices never run on a made-up room: no calibration, a calibration made with another
 // EM tracker, or no tool files, and the run refuses to start, naming what is missing and the
 // command that makes it.
+// The calibration names the serial numbers of the devices it was made with (collect.json,
+// from the Flock's SERIAL # and the NDI VER reply): another flock is refused.
+TEST_F(Hardware, ADeviceOtherThanTheCalibratedOneIsRefused) {
+  const nlohmann::json cal = nlohmann::json::parse(read_file(session_dir("fob") + "/calibration.json"));
+  EXPECT_EQ(cal["devices"]["em"]["serial"], "1001") << cal["devices"].dump();
+  EXPECT_EQ(cal["devices"]["optical"]["serial"], "P9-00001") << cal["devices"].dump();
+  EXPECT_FALSE(cal["devices"]["em"]["model"].get<std::string>().empty());
+  start_emulators({"--serial", "2002"});
+  const auto r = run("run --config " + path("hw.toml") + " --duration 3 --view none");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("devices.em: the connected device (6DFOB) is serial 2002, but calibration.file"));
+  EXPECT_THAT(r.output, HasSubstr("was made with 6DFOB serial 1001"));
+}
+
 TEST_F(Hardware, WithoutTheirOwnCalibrationRealDevicesRefuseToStart) {
   const std::string devices = "[devices.em]\ndriver = \"fob\"\nport = \"" + path("fob") +
                               "\"\n[devices.optical]\ndriver = \"ndi\"\nport = \"" + path("ndi") + "\"\n";

@@ -173,3 +173,43 @@ TEST_F(DeviceSessionFiles, AToolWhoseSensorWasNotMeasuredIsRefused) {
 
 }  // namespace
 }  // namespace hybridtrack::session
+
+namespace hybridtrack::session {
+namespace {
+
+field::Calibration calibration_with_serials(std::string em_serial, std::string optical_serial) {
+  field::Calibration c;
+  c.em_figures = field::DeviceFigures{};
+  c.em_figures->kind = "fob";
+  c.em_figures->model = "6DFOB";
+  c.em_figures->serial = std::move(em_serial);
+  c.optical_figures = field::DeviceFigures{};
+  c.optical_figures->kind = "ndi";
+  c.optical_figures->serial = std::move(optical_serial);
+  return c;
+}
+
+TEST(DeviceIdentity, TheCalibrationsSerialNumberMustBeTheConnectedDevices) {
+  const field::Calibration c = calibration_with_serials("1001", "P9-00001");
+  EXPECT_TRUE(check_device_identity("em", "6DFOB", "1001", c, "cal.json"));
+  EXPECT_TRUE(check_device_identity("optical", "Polaris", "P9-00001", c, "cal.json"));
+  const auto other = check_device_identity("em", "6DFOB", "1002", c, "cal.json");
+  ASSERT_FALSE(other);
+  EXPECT_THAT(other.error().message,
+              ::testing::HasSubstr("devices.em: the connected device (6DFOB) is serial 1002, but calibration.file "
+                                   "cal.json was made with 6DFOB serial 1001: make it with `hybridtrack collect"));
+  const auto none = check_device_identity("optical", "", "", c, "cal.json");
+  ASSERT_FALSE(none);
+  EXPECT_THAT(none.error().message, ::testing::HasSubstr("devices.optical: the connected device reports no serial "
+                                                         "number, but calibration.file cal.json was made with serial "
+                                                         "P9-00001"));
+}
+
+TEST(DeviceIdentity, NothingToCompareIsNoRefusal) {
+  // A calibration made from replayed files names no serial; an old one has no figures.
+  EXPECT_TRUE(check_device_identity("em", "6DFOB", "1001", calibration_with_serials("", ""), "cal.json"));
+  EXPECT_TRUE(check_device_identity("em", "6DFOB", "1001", field::Calibration{}, "cal.json"));
+}
+
+}  // namespace
+}  // namespace hybridtrack::session

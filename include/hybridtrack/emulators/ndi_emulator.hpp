@@ -63,7 +63,8 @@ enum class NdiDeviceKind : std::uint8_t {
 /// Settings of an `NdiEmulator`.
 struct NdiEmulatorOptions {
   NdiDeviceKind kind = NdiDeviceKind::Polaris;
-  /// The body of the VER reply; empty: a text naming the kind and "emulator".
+  /// The body of the VER reply; empty: a text naming the kind and "emulator", with the serial
+  /// number line a real device gives (`NDI S/N: P9-00001`, Aurora `A9-00001`).
   std::string version;
   /// Called from the serving thread whenever a tracking reply is built: the source's samples
   /// (one per sensor, in sensor order, `sensor_id` = the handle the sensor is bound to, 0 when

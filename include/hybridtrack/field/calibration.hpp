@@ -76,6 +76,7 @@ struct DeviceFigures {
   /// The device kind the calibration was made with: "fob", "ndi" or "sim:<scenario>"; a run
   /// refuses a calibration made with another kind.
   std::string kind;
+  std::string model;   ///< as the device reported it ("6DFOB", "Polaris Control Firmware"); empty: none
   std::string serial;  ///< as the device reported it; empty when its protocol gives none
   /// Host receive time minus measurement time (s). The EM latency is measured against the
   /// optical one by temporal calibration; the optical latency itself cannot be (assumed).

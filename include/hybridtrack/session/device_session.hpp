@@ -53,4 +53,13 @@ struct DeviceSession {
 /// error_mm overrides the calibration's.
 [[nodiscard]] Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::FusionMode mode);
 
+/// Checks that the connected device is the one the calibration was made with: when the
+/// calibration names a serial number (`DeviceFigures::serial`), the device must report the
+/// same (`model`, `serial` as it reported them; empty: it reports none). `role` is "em" or
+/// "optical". Fails naming both serial numbers, the calibration file and how to calibrate
+/// this device. Nothing to compare (no figures, no serial in the calibration) passes.
+[[nodiscard]] Result<void> check_device_identity(std::string_view role, std::string_view model,
+                                                 std::string_view serial, const field::Calibration& calibration,
+                                                 std::string_view calibration_file);
+
 }  // namespace hybridtrack::session

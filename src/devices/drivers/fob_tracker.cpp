@@ -1,6 +1,7 @@
 #include "hybridtrack/devices/drivers/fob_tracker.hpp"
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cmath>
@@ -77,6 +78,13 @@ Result<std::unique_ptr<FobTracker>> FobTracker::create(FobTrackerOptions options
     return refuse(fmt::format("stop_quiet = {} ms is not > 0", options.stop_quiet.count()));
   }
   return std::unique_ptr<FobTracker>(new FobTracker(std::move(options)));
+}
+
+DeviceIdentity FobTracker::identity() const {
+  DeviceIdentity id;
+  id.model = info_.model;
+  if (info_.serial_number != 0) id.serial = std::to_string(info_.serial_number);
+  return id;
 }
 
 FobTracker::FobTracker(FobTrackerOptions options)
@@ -157,6 +165,18 @@ Result<void> FobTracker::do_connect() {
   const auto model = decoded(examine(0, FobParameter::ModelId), port(), "EXAMINE MODEL ID", decode_fob_model_id);
   if (!model) return std::unexpected(model.error());
   info_.model = model->text;
+  const auto serial =
+      decoded(examine(0, FobParameter::SerialNumber), port(), "EXAMINE SERIAL #", [](std::span<const std::uint8_t> r) {
+        return decode_fob_word_value(FobParameter::SerialNumber, r);
+      });
+  // Older firmware may not know SERIAL #: the flock still tracks, only unidentified.
+  if (serial) {
+    info_.serial_number = serial->value;
+  } else {
+    spdlog::warn("{}: no serial number ({}); the calibration cannot be checked against this flock", port(),
+                 serial.error().message);
+    if (auto ok = transport_->drain_input(); !ok) return std::unexpected(ok.error());
+  }
   if (!group_mode()) return {};
 
   if (!status->master) {

@@ -1,6 +1,7 @@
 // The NDI Combined API driver: probe (INIT, serial break, RESET), COMM, tool set-up, and the
 // BX / TX polling loop with its error accounting. See ndi_tracker.hpp.
 #include "hybridtrack/devices/drivers/ndi_tracker.hpp"
+#include "hybridtrack/devices/protocol/ndi_version.hpp"
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -125,6 +126,11 @@ Result<std::unique_ptr<NdiTracker>> NdiTracker::create(NdiTrackerOptions options
     return invalid(fmt::format("duplicate_poll {} ms is negative", options.duplicate_poll.count()));
   }
   return std::unique_ptr<NdiTracker>(new NdiTracker(std::move(options)));
+}
+
+DeviceIdentity NdiTracker::identity() const {
+  const NdiVersion v = parse_ndi_version(version_);
+  return {v.model, v.serial};
 }
 
 NdiTracker::NdiTracker(NdiTrackerOptions options) : Tracker(options.tracker), options_(std::move(options)) {

@@ -27,6 +27,7 @@ Result<void> TrackerRunner::start() {
     tracker_.close();
     return started;
   }
+  identity_ = tracker_.identity();
   note_state();
   stop_.store(false);
   thread_ = std::thread([this] { loop(); });

@@ -100,6 +100,7 @@ struct FobDeviceInfo {
   FobStatus status;                                      ///< the master's STATUS after configure
   FobRevision revision;                                  ///< REVISION
   std::string model;                                     ///< MODEL ID ("6DFOB")
+  std::uint16_t serial_number = 0;                       ///< SERIAL # of the bird on this port (the master)
   FobAddressMode address_mode = FobAddressMode::Normal;  ///< FBB ADDR MODE (group mode only; else Normal)
 };
 
@@ -115,6 +116,8 @@ class FobTracker final : public Tracker {
 
   /// FBB addresses 1..N (1 for a standalone bird), the frame order.
   [[nodiscard]] std::span<const std::uint32_t> sensor_ids() const override { return ids_; }
+  /// MODEL ID and the SERIAL # of the bird on this port.
+  [[nodiscard]] DeviceIdentity identity() const override;
   [[nodiscard]] const FobTrackerOptions& fob_options() const noexcept { return fob_; }
   [[nodiscard]] FobTrackerCounts counts() const noexcept;
   /// Filled by connect (and configure); empty before the first connect.

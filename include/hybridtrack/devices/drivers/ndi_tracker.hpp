@@ -129,6 +129,8 @@ class NdiTracker final : public Tracker {
 
   /// Port handles of a frame, in frame order (see the file comment); empty until configured.
   [[nodiscard]] std::span<const std::uint32_t> sensor_ids() const override { return sensor_ids_; }
+  /// From the `VER 0` reply (`parse_ndi_version`).
+  [[nodiscard]] DeviceIdentity identity() const override;
 
   [[nodiscard]] const NdiTrackerCounts& counts() const noexcept { return counts_; }
   /// Frame number of the last frame handed out (the newest of its handles); none before one.

@@ -36,6 +36,12 @@ namespace hybridtrack::devices {
 
 enum class TrackerState : std::uint8_t { Closed, Connecting, Configured, Tracking, Faulted };
 
+/// What a device says it is, where its protocol tells (empty strings where it does not).
+struct DeviceIdentity {
+  std::string model;   ///< "6DFOB", "Polaris Control Firmware"
+  std::string serial;  ///< "1001" (a Flock of Birds' master bird), "P4-00148" (NDI `VER 0`)
+};
+
 /// Lower-case name ("closed", "connecting", "configured", "tracking", "faulted").
 [[nodiscard]] std::string_view to_string(TrackerState state) noexcept;
 
@@ -77,6 +83,9 @@ class Tracker {
   /// The sensor ids of a frame, in frame order (FOB: FBB addresses; NDI: port handles in tool
   /// order); known once Configured (may be empty before).
   [[nodiscard]] virtual std::span<const std::uint32_t> sensor_ids() const = 0;
+  /// The device's model and serial number as it reported them on connecting; empty before and
+  /// for devices that do not report them. Not for a thread other than the one opening it.
+  [[nodiscard]] virtual DeviceIdentity identity() const { return {}; }
 
  protected:
   explicit Tracker(TrackerOptions options);

@@ -54,6 +54,9 @@ class TrackerRunner {
   void stop();
   /// A snapshot of the counts (thread-safe).
   [[nodiscard]] TrackerRunnerCounts counts() const;
+  /// The tracker's identity as it first opened (`Tracker::identity`, taken in `start` before
+  /// the thread runs; a reconnect does not change it here).
+  [[nodiscard]] const DeviceIdentity& identity() const noexcept { return identity_; }
 
  private:
   void loop();
@@ -67,6 +70,7 @@ class TrackerRunner {
   std::thread thread_;
   mutable std::mutex mutex_;
   TrackerRunnerCounts counts_;
+  DeviceIdentity identity_;
 };
 
 }  // namespace hybridtrack::devices
