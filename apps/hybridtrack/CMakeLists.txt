@@ -30,7 +30,6 @@ add_executable(hybridtrack
   run_devices.cpp
   run_setup.cpp
   session_feed.cpp
-  session_outputs.cpp
   startup_calibration.cpp
   validators.cpp)
 add_executable(hybridtrack::app ALIAS hybridtrack)

@@ -25,11 +25,11 @@
 #include "commands.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/io/recording.hpp"
+#include "hybridtrack/session/session_outputs.hpp"
 #include "json_output.hpp"
 #include "process_memory.hpp"
 #include "run_setup.hpp"
 #include "session_feed.hpp"
-#include "session_outputs.hpp"
 
 namespace hybridtrack::app {
 namespace {
@@ -252,10 +252,17 @@ int run_replay(const ReplayArgs& a) {
           : std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   io::RecordingInfo info = setup.info;
   info.utc_start_s = utc_start_s;
-  auto outputs = SessionOutputs::start(server, setup.device_names, utc_start_s, a.record ? *a.record : std::string(),
-                                       info, a.speed == 0.0);
-  if (!outputs) return outputs.error();
-  SessionOutputs& out = **outputs;
+  auto outputs = session::SessionOutputs::start(server, setup.device_names, utc_start_s,
+                                                a.record ? *a.record : std::string(), info, a.speed == 0.0);
+  if (!outputs) {
+    fmt::print(stderr, "error: {}\n", outputs.error().message);
+    return kExitInputError;
+  }
+  session::SessionOutputs& out = **outputs;
+  if (out.port() != 0) {
+    fmt::print("OpenIGTLink: serving on {}:{}\n", server.host, out.port());
+    std::fflush(stdout);
+  }
 
   // Host-time span of the recording's samples: pass k's times are shifted by k * period.
   double t_first = std::numeric_limits<double>::infinity(), t_last = -t_first;
@@ -320,7 +327,8 @@ int run_replay(const ReplayArgs& a) {
     if (pass == 0) memory_after_first = process_memory();
   }
   pipeline.stop();
-  const bool recorded = out.stop();
+  const Result<void> recorded = out.stop();
+  if (!recorded) fmt::print(stderr, "error: {}\n", recorded.error().message);
   const bool interrupted = stop_signal->requested();
   stop_signal.reset();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -402,12 +410,12 @@ int run_replay(const ReplayArgs& a) {
     summary["max_position_difference_mm"] = c.max_position_mm;
     summary["max_rotation_difference_deg"] = c.max_angle_deg;
   }
-  const OutputFigures of = out.figures();
+  const session::OutputFigures of = out.figures();
   if (of.server) {
     fmt::print("  OpenIGTLink port {}: {} clients, {} messages sent\n", of.port, of.server->clients_accepted,
                of.server->messages_sent);
   }
-  if (!of.record_path.empty()) print_recorded(of);
+  if (!of.record_path.empty()) fmt::print("  {}\n", session::recorded_text(of));
   if (a.summary_json) {
     if (auto w = write_json_file(*a.summary_json, summary); !w) {
       fmt::print(stderr, "error: --summary-json: {}\n", w.error().message);

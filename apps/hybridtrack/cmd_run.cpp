@@ -28,15 +28,18 @@
 #include "hybridtrack/devices/drivers/tracker_runner.hpp"
 #include "hybridtrack/fusion/pipeline.hpp"
 #include "hybridtrack/session/device_session.hpp"
+#include "hybridtrack/session/pose_csv_writer.hpp"
+#include "hybridtrack/session/pose_tally.hpp"
+#include "hybridtrack/session/session_outputs.hpp"
 #include "hybridtrack/session/run_config.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
+#include "hybridtrack/simdevices/scene_truth.hpp"
 #include "hybridtrack/simdevices/sim_session.hpp"
 #include "json_output.hpp"
 #include "process_memory.hpp"
 #include "run_devices.hpp"
 #include "run_setup.hpp"
 #include "session_feed.hpp"
-#include "session_outputs.hpp"
 
 namespace hybridtrack::app {
 namespace {
@@ -55,21 +58,6 @@ struct RunArgs {
   std::optional<std::uint16_t> igtl_port;
   bool no_server = false;
   std::optional<double> scene_epoch_s;
-};
-
-/// A served pose with the truth beside it, for the view, the summary and the CSV.
-struct Judged {
-  fusion::ToolPose pose;
-  double error_mm = 0.0;  ///< true error of the tool origin (mm)
-};
-
-/// Per-tool running figures (written by the fusion thread's sink, read by the view).
-struct ToolTally {
-  std::uint64_t served = 0, ok = 0, ok_above_bound = 0, ok_above_limit = 0;
-  double ok_error_sum = 0.0, ok_error_max = 0.0;
-  std::array<std::uint64_t, 4> by_source{};
-  Judged last;
-  double first_t = 0.0, last_t = 0.0;
 };
 
 std::string status_text(TrackingStatus s) {
@@ -159,7 +147,7 @@ int run_live(const RunArgs& a) {
   // nothing of it reaches the estimator.
   std::optional<sim::Scene> truth;
   std::vector<std::size_t> truth_tool;
-  if (setup.simulated) {
+  if (setup.simulated && (one_stream || run_devices.all_simulated)) {
     truth = setup.world->scene();
     truth_tool = setup.session.scene_tool;
   } else if (a.scene_epoch_s) {
@@ -180,96 +168,53 @@ int run_live(const RunArgs& a) {
     }
     truth = std::move(*scene);
   }
-  const bool has_truth = truth.has_value() && (one_stream || run_devices.all_simulated || a.scene_epoch_s.has_value());
   const double truth_offset_s =
       a.scene_epoch_s ? std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() -
                             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() -
                             *a.scene_epoch_s
                       : 0.0;
+  std::optional<simdevices::SceneTruth> scene_truth;
+  if (truth) scene_truth.emplace(std::move(*truth), std::move(truth_tool), options.reference_tool, truth_offset_s);
+  const bool has_truth = scene_truth.has_value();
 
   // The server and the recorder: poses are stamped in UTC from the run's start.
   const double utc_start_s =
       std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   io::RecordingInfo info = recording_info(setup);
   info.utc_start_s = utc_start_s;
-  auto outputs = SessionOutputs::start(config.server, served_device_names(setup.session.tools, setup.reference_name),
-                                       utc_start_s, config.output.record,
-                                       info, config.simulation.speed == 0.0);
-  if (!outputs) return outputs.error();
+  auto outputs =
+      session::SessionOutputs::start(config.server, served_device_names(setup.session.tools, setup.reference_name),
+                                     utc_start_s, config.output.record, info, config.simulation.speed == 0.0);
+  if (!outputs) {
+    fmt::print(stderr, "error: {}\n", outputs.error().message);
+    return kExitInputError;
+  }
+  if ((*outputs)->port() != 0) {
+    fmt::print("OpenIGTLink: serving on {}:{}\n", config.server.host, (*outputs)->port());
+    std::fflush(stdout);
+  }
 
-  // 3. Sinks: tallies with the truth (the scene's trajectories are pure functions of time, so
-  //    a copy can be evaluated on the fusion thread), and the CSV writer.
-  const Pose T_opt_world = truth ? truth->T_world_opt.inverse() : Pose::identity();
+  // 3. Sinks: the tallies (with the truth when there is one) and the CSV writer.
   const std::size_t tool_count = setup.session.tools.size();
-  std::mutex tally_mutex;
-  std::vector<ToolTally> tally(tool_count);
-  BoundedQueue<Judged> csv_queue(1 << 16);
-  std::FILE* csv = nullptr;
+  session::PoseTally tally(tool_count, options.fusion.limits.error_limit_mm,
+                           scene_truth ? &*scene_truth : nullptr);
+  std::unique_ptr<session::PoseCsvWriter> csv;
   if (!config.output.poses_csv.empty()) {
-    csv = std::fopen(config.output.poses_csv.c_str(), "w");
-    if (csv == nullptr) {
-      fmt::print(stderr, "error: output.poses_csv: cannot open {} for writing\n", config.output.poses_csv);
+    std::vector<std::string> names;
+    for (const ToolDefinition& tool : setup.session.tools) names.push_back(tool.name);
+    auto opened = session::PoseCsvWriter::open(config.output.poses_csv, std::move(names), speed == 0.0);
+    if (!opened) {
+      fmt::print(stderr, "error: output.poses_csv: {}\n", opened.error().message);
       return kExitInputError;
     }
-    fmt::print(csv, "t,tool,source,status,x,y,z,qw,qx,qy,qz,error_bound_mm,age_s,flags,true_error_mm\n");
+    csv = std::move(*opened);
   }
-  const auto judge = [&](std::span<const fusion::ToolPose> poses) {
-    const double t = poses[0].t_s;
-    // The true pose of tool k at t (hardware or a recording without an epoch: none).
-    const auto T_true_of = [&](std::size_t k) {
-      return T_opt_world * truth->tools[truth_tool[k]].T_world_tool.pose_at(t + truth_offset_s);
-    };
-    Pose T_ref_opt;
-    if (has_truth && options.reference_tool) T_ref_opt = T_true_of(*options.reference_tool).inverse();
-    std::lock_guard lock(tally_mutex);
-    for (std::size_t k = 0; k < poses.size(); ++k) {
-      double error_mm = std::numeric_limits<double>::quiet_NaN();
-      if (has_truth) {
-        Pose T_true = T_true_of(k);
-        if (options.reference_tool && k != *options.reference_tool) T_true = T_ref_opt * T_true;
-        error_mm = (poses[k].T_ref_tool.translation() - T_true.translation()).norm();
-      }
-      const Judged j{poses[k], error_mm};
-      ToolTally& s = tally[k];
-      if (s.served == 0) s.first_t = t;
-      s.last_t = t;
-      ++s.served;
-      ++s.by_source[static_cast<std::size_t>(j.pose.source)];
-      if (j.pose.status == TrackingStatus::Ok) {
-        ++s.ok;
-        if (has_truth) {
-          s.ok_error_sum += j.error_mm;
-          s.ok_error_max = std::max(s.ok_error_max, j.error_mm);
-          if (j.error_mm > j.pose.error_bound_mm) ++s.ok_above_bound;
-          if (j.error_mm > options.fusion.limits.error_limit_mm) ++s.ok_above_limit;
-        }
-      }
-      s.last = j;
-      if (csv != nullptr) (void)csv_queue.push(j);
-    }
-  };
-  std::thread writer;
-  if (csv != nullptr) {
-    writer = std::thread([&] {
-      Judged j;
-      for (;;) {
-        if (!csv_queue.pop(j, std::chrono::milliseconds(100))) {
-          if (csv_queue.closed()) break;
-          continue;
-        }
-        const Eigen::Vector3d& x = j.pose.T_ref_tool.translation();
-        const Eigen::Quaterniond q = j.pose.T_ref_tool.rotation();
-        fmt::print(csv, "{:.6f},{},{},{},{:.4f},{:.4f},{:.4f},{:.7f},{:.7f},{:.7f},{:.7f},{:.4f},{:.4f},{},{:.4f}\n",
-                   j.pose.t_s, setup.session.tools[j.pose.tool].name, hybridtrack::to_string(j.pose.source),
-                   status_text(j.pose.status), x.x(), x.y(), x.z(), q.w(), q.x(), q.y(), q.z(), j.pose.error_bound_mm,
-                   j.pose.age_s, j.pose.flags, j.error_mm);
-      }
-    });
-  }
-
-  SessionOutputs& session_out = **outputs;
+  session::SessionOutputs& session_out = **outputs;
   fusion::Pipeline pipeline(std::move(*engine), 4096, [&](std::span<const fusion::ToolPose> poses) {
-    judge(poses);
+    const std::span<const session::JudgedPose> judged = tally.add(poses);
+    if (csv) {
+      for (const session::JudgedPose& j : judged) csv->push(j);
+    }
     session_out.on_poses(poses);
   });
   pipeline.set_sample_tap([&](const Sample& sample) { session_out.on_sample(sample); });
@@ -310,9 +255,7 @@ int run_live(const RunArgs& a) {
       for (auto& r : runners) r->stop();
       pipeline.stop();
       (void)session_out.stop();
-      csv_queue.close();
-      if (writer.joinable()) writer.join();
-      if (csv != nullptr) (void)std::fclose(csv);
+      if (csv) (void)csv->close();
       return kExitInputError;
     }
   }
@@ -345,11 +288,7 @@ int run_live(const RunArgs& a) {
   const auto draw = [&](bool final_frame) {
     const fusion::PipelineStats ps = pipeline.stats();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    std::vector<ToolTally> t;
-    {
-      std::lock_guard lock(tally_mutex);
-      t = tally;
-    }
+    const std::vector<session::ToolTally> t = tally.snapshot();
     std::string out;
     if (view == "live" && !final_frame) out += "\x1b[H\x1b[J";
     out += fmt::format("t = {:7.2f} s of {:.1f} s   wall {:6.1f} s   samples {}  dropped {}  latency p50 {:.0f} us p99 {:.0f} us\n",
@@ -366,10 +305,10 @@ int run_live(const RunArgs& a) {
                          "error/mm", "Ok", "rate/Hz", "warnings");
     }
     for (std::size_t k = 0; k < t.size(); ++k) {
-      const ToolTally& s = t[k];
+      const session::ToolTally& s = t[k];
       const double span = s.last_t - s.first_t;
       const double rate = span > 0 ? static_cast<double>(s.served) / span : 0.0;
-      const double ok_share = s.served ? 100.0 * static_cast<double>(s.ok) / static_cast<double>(s.served) : 0.0;
+      const double ok_share = 100.0 * s.ok_share();
       out += fmt::format("  {:<10} {:<8} {:<10} {:>9.2f} {:>9.2f} {:>7.1f}% {:>9.0f}  {}\n", setup.session.tools[k].name,
                          hybridtrack::to_string(s.last.pose.source), status_text(s.last.pose.status),
                          s.last.pose.error_bound_mm, s.last.error_mm, ok_share, rate, warnings_text(s.last.pose.flags));
@@ -389,14 +328,15 @@ int run_live(const RunArgs& a) {
   devices.join();
   pipeline.stop();
   const std::optional<ProcessMemory> memory_end = process_memory();
-  const bool recorded = session_out.stop();
-  csv_queue.close();
-  if (writer.joinable()) writer.join();
+  const Result<void> recorded = session_out.stop();
+  if (!recorded) fmt::print(stderr, "error: {}\n", recorded.error().message);
   const bool interrupted = stop_signal->requested();
   stop_signal.reset();
-  if (csv != nullptr && std::fclose(csv) != 0) {
-    fmt::print(stderr, "error: output.poses_csv: writing {} failed\n", config.output.poses_csv);
-    return kExitInputError;
+  if (csv) {
+    if (auto closed = csv->close(); !closed) {
+      fmt::print(stderr, "error: output.poses_csv: {}\n", closed.error().message);
+      return kExitInputError;
+    }
   }
 
   // 6. Summary.
@@ -448,12 +388,12 @@ int run_live(const RunArgs& a) {
   }
   fmt::print("  {:<10} {:>9} {:>8} {:>14} {:>13} {:>12} {:>12}\n", "tool", "served", "Ok", "Ok error mean", "Ok error max",
              "Ok > bound", "Ok > limit");
-  for (std::size_t k = 0; k < tally.size(); ++k) {
-    const ToolTally& s = tally[k];
-    const double mean =
-        has_truth && s.ok ? s.ok_error_sum / static_cast<double>(s.ok) : std::numeric_limits<double>::quiet_NaN();
+  const std::vector<session::ToolTally> final_tally = tally.snapshot();
+  for (std::size_t k = 0; k < final_tally.size(); ++k) {
+    const session::ToolTally& s = final_tally[k];
+    const double mean = s.ok_error_mean_mm(has_truth);
     const double max_error = has_truth ? s.ok_error_max : std::numeric_limits<double>::quiet_NaN();
-    const double share = s.served ? static_cast<double>(s.ok) / static_cast<double>(s.served) : 0.0;
+    const double share = s.ok_share();
     fmt::print("  {:<10} {:>9} {:>7.1f}% {:>11.3f} mm {:>10.3f} mm {:>12} {:>12}\n", setup.session.tools[k].name, s.served,
                100.0 * share, mean, max_error, s.ok_above_bound, s.ok_above_limit);
     summary["tools"][setup.session.tools[k].name] = {{"served", s.served},
@@ -463,7 +403,7 @@ int run_live(const RunArgs& a) {
                                                 {"ok_above_bound", s.ok_above_bound},
                                                 {"ok_above_limit", s.ok_above_limit}};
   }
-  const OutputFigures of = session_out.figures();
+  const session::OutputFigures of = session_out.figures();
   if (of.server) {
     fmt::print("  OpenIGTLink {}:{}: {} clients, {} messages sent, {} dropped for slow clients, {} bad client messages\n",
                config.server.host, of.port, of.server->clients_accepted, of.server->messages_sent,
@@ -480,7 +420,7 @@ int run_live(const RunArgs& a) {
                          {"unknown_type", of.server->unknown_type}};
   }
   if (!of.record_path.empty()) {
-    print_recorded(of);
+    fmt::print("  {}\n", session::recorded_text(of));
     summary["record"] = {{"path", of.record_path},
                          {"frames", of.recorded_frames},
                          {"unwritten", of.record_unwritten},

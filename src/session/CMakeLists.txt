@@ -6,12 +6,17 @@ hybridtrack_module(session
     device_session.cpp
     dwell_detector.cpp
     dwell_records_csv.cpp
+    pose_csv_writer.cpp
+    pose_tally.cpp
     replay_samples.cpp
     run_config.cpp
+    session_outputs.cpp
   PUBLIC_DEPS
     hybridtrack::core
     hybridtrack::field
     hybridtrack::fusion
+    hybridtrack::igtl  # session_outputs.hpp: the server's options and figures
+    hybridtrack::io    # session_outputs.hpp: the recording's header
   PRIVATE_DEPS
-    hybridtrack::io
-    fmt::fmt)
+    fmt::fmt
+    spdlog::spdlog)

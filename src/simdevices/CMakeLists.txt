@@ -6,6 +6,7 @@ hybridtrack_module(simdevices
     simulated_tracker.cpp
     emulator_source.cpp
     scenario_calibration.cpp
+    scene_truth.cpp
   PUBLIC_DEPS
     hybridtrack::core
     hybridtrack::registration
@@ -16,6 +17,7 @@ hybridtrack_module(simdevices
     hybridtrack::sim
     hybridtrack::devices
     hybridtrack::emulators
+    hybridtrack::session  # scene_truth.hpp: a session::TruthSource
   PRIVATE_DEPS
     fmt::fmt
     nlohmann_json::nlohmann_json)

@@ -130,7 +130,10 @@ TEST_F(RunCli, ADiskThatFillsMidRunIsReportedAtOnceTrackingGoesOnAndTheFileLoads
                               path("rec.igs.mha") + " --summary-json " + path("s.json"),
                           "trap '' XFSZ; ulimit -f 6000; exec ");
   EXPECT_EQ(r.exit_code, 1) << r.output;
-  EXPECT_THAT(r.output, ::testing::HasSubstr("error: output.record: " + path("rec.igs.mha") + ": cannot write frames"));
+  // Logged at once ("[error] ..."), and again at the end with how much is missing.
+  EXPECT_THAT(r.output, ::testing::HasSubstr("[error] output.record: " + path("rec.igs.mha") + ": cannot write frames"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: output.record: "));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("are not in the file; the first failure"));
   EXPECT_THAT(r.output, ::testing::HasSubstr("File too large; tracking goes on"));
   // Navigation did not stop: the whole run was served (3880 pose sets; fewer when a sanitizer
   // build cannot keep the pace and the pipeline drops), as well as without a recording.

@@ -1,31 +1,28 @@
-#include "session_outputs.hpp"
+#include "hybridtrack/session/session_outputs.hpp"
 
-#include <fmt/core.h>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <cstdio>
 #include <utility>
 
-#include "commands.hpp"
-
-namespace hybridtrack::app {
+namespace hybridtrack::session {
 namespace {
 /// Entries (samples, poses) after which the recorder flushes even within 0.5 s: about 4 s of
 /// the or-case, 2 MB of text.
 constexpr std::size_t kFlushEntries = 4096;
 }  // namespace
 
-std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
-    const session::ServerConfig& server, std::vector<std::string> device_names, double utc_offset_s,
-    const std::string& record_path, const io::RecordingInfo& info, bool lossless) {
+Result<std::unique_ptr<SessionOutputs>> SessionOutputs::start(const ServerConfig& server,
+                                                              std::vector<std::string> device_names,
+                                                              double utc_offset_s, const std::string& record_path,
+                                                              const io::RecordingInfo& info, bool lossless) {
   std::unique_ptr<SessionOutputs> out(new SessionOutputs());
   out->lossless_ = lossless;
   if (!record_path.empty()) {
     auto writer = io::RecordingWriter::create(record_path, info);
-    if (!writer) {
-      fmt::print(stderr, "error: output.record: {}\n", writer.error().message);
-      return std::unexpected(kExitInputError);
-    }
+    if (!writer) return std::unexpected(writer.error().with_context("output.record"));
     out->recorder_.emplace(std::move(*writer));
     out->record_path_ = record_path;
     out->queue_ = std::make_unique<BoundedQueue<Entry>>(1 << 16);
@@ -43,14 +40,12 @@ std::expected<std::unique_ptr<SessionOutputs>, int> SessionOutputs::start(
     o.utc_offset_s = utc_offset_s;
     auto started = igtl::Server::start(std::move(o));
     if (!started) {
-      fmt::print(stderr, "error: server: {} (choose another with --igtl-port or server.port, or --no-server)\n",
-                 started.error().message);
       (void)out->stop();
-      return std::unexpected(kExitInputError);
+      return fail(started.error().code,
+                  fmt::format("server: {} (choose another with --igtl-port or server.port, or --no-server)",
+                              started.error().message));
     }
     out->server_ = std::move(*started);
-    fmt::print("OpenIGTLink: serving on {}:{}\n", server.host, out->server_->port());
-    std::fflush(stdout);
   }
   return out;
 }
@@ -103,14 +98,13 @@ void SessionOutputs::write_loop() {
     if (!f) {
       if (!write_failed_.exchange(true)) write_error_ = f.error().message;
       if (!failing) {
-        fmt::print(stderr,
-                   "error: output.record: {}; tracking goes on, unwritten frames wait in memory (up to {} MiB) and "
-                   "writing is retried every 0.5 s\n",
-                   f.error().message, recorder_->backlog_limit() >> 20);
+        spdlog::error("output.record: {}; tracking goes on, unwritten frames wait in memory (up to {} MiB) and "
+                      "writing is retried every 0.5 s",
+                      f.error().message, recorder_->backlog_limit() >> 20);
       }
     } else if (failing) {
-      fmt::print(stderr, "output.record: {}: writing again ({} frames in the file)\n", record_path_,
-                 recorder_->written_frames());
+      spdlog::info("output.record: {}: writing again ({} frames in the file)", record_path_,
+                   recorder_->written_frames());
     }
     failing = !f;
     count();
@@ -144,23 +138,22 @@ void SessionOutputs::write_loop() {
   count();
 }
 
-bool SessionOutputs::stop() {
-  if (stopped_) return !write_failed_.load();
-  stopped_ = true;
-  if (queue_) queue_->close();
-  if (writer_.joinable()) writer_.join();
-  if (server_) server_->stop();
+Result<void> SessionOutputs::stop() {
+  if (!stopped_) {
+    stopped_ = true;
+    if (queue_) queue_->close();
+    if (writer_.joinable()) writer_.join();
+    if (server_) server_->stop();
+  }
   if (write_failed_.load()) {
-    fmt::print(stderr, "error: output.record: {} frames of {} are not in the file; the first failure: {}\n",
-               record_unwritten_.load(), record_path_, write_error_);
-    return false;
+    return fail(ErrorCode::Io, fmt::format("output.record: {} frames of {} are not in the file; the first failure: {}",
+                                           record_unwritten_.load(), record_path_, write_error_));
   }
   if (queue_ && queue_->dropped() > 0) {
-    fmt::print(stderr, "error: output.record: the recorder fell behind and lost {} entries of {}\n", queue_->dropped(),
-               record_path_);
-    return false;
+    return fail(ErrorCode::Io, fmt::format("output.record: the recorder fell behind and lost {} entries of {}",
+                                           queue_->dropped(), record_path_));
   }
-  return true;
+  return {};
 }
 
 OutputFigures SessionOutputs::figures() const {
@@ -176,17 +169,16 @@ OutputFigures SessionOutputs::figures() const {
   return f;
 }
 
-void print_recorded(const OutputFigures& figures) {
+std::string recorded_text(const OutputFigures& figures) {
   if (figures.record_unwritten == 0) {
-    fmt::print("  recorded {} frames to {}\n", figures.recorded_frames, figures.record_path);
-  } else {
-    fmt::print("  recorded {} frames to {}; {} more are not in the file (writes failed)\n", figures.recorded_frames,
-               figures.record_path, figures.record_unwritten);
+    return fmt::format("recorded {} frames to {}", figures.recorded_frames, figures.record_path);
   }
+  return fmt::format("recorded {} frames to {}; {} more are not in the file (writes failed)", figures.recorded_frames,
+                     figures.record_path, figures.record_unwritten);
 }
 
 std::uint16_t SessionOutputs::port() const {
   return server_ ? server_->port() : 0;
 }
 
-}  // namespace hybridtrack::app
+}  // namespace hybridtrack::session
