@@ -54,7 +54,7 @@ add_test(NAME Layering.HardwarePathIncludesNoSimulatorHeader
 
 hybridtrack_test(session_test
   SOURCES session/collector_test.cpp session/run_config_test.cpp session/device_session_test.cpp
-          session/pose_tally_test.cpp session/session_outputs_test.cpp
+          session/pose_tally_test.cpp session/session_outputs_test.cpp session/calibration_steps_test.cpp
   DEPS hybridtrack::session hybridtrack::io)
 target_compile_definitions(session_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -20,10 +20,8 @@
 #include <cmath>
 #include <ctime>
 #include <filesystem>
-#include <map>
 #include <optional>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "commands.hpp"
@@ -31,13 +29,12 @@
 #include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/field/calibrate.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
-#include "hybridtrack/field/em_corrector.hpp"
 #include "hybridtrack/field/jitter_law_fit.hpp"
 #include "hybridtrack/io/device_csv.hpp"
 #include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/io/tool_file.hpp"
 #include "hybridtrack/registration/clock_alignment.hpp"
-#include "hybridtrack/registration/hand_eye.hpp"
+#include "hybridtrack/session/calibration_steps.hpp"
 #include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/session/dwell_records_csv.hpp"
 #include "derived_config.hpp"
@@ -61,15 +58,6 @@ std::string utc_now() {
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buf;
 }
-
-/// One coverage cell's held-out check.
-struct CellCheck {
-  std::tuple<int, int, int> cell;
-  std::size_t pairs = 0;
-  std::size_t predicted = 0;  ///< inside the volume of the calibration made without the cell
-  double mean_mm = std::numeric_limits<double>::quiet_NaN();
-  double max_mm = std::numeric_limits<double>::quiet_NaN();
-};
 
 /// DIR/run.toml: the collection's configuration with tools.files and calibration.file
 /// pointing at what this command wrote (paths relative to DIR).
@@ -128,70 +116,29 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   report["collection"] = dir.string();
 
   // --- 1. hand-eye per sensor --------------------------------------------------------------
-  std::vector<ToolDefinition> measured = *tools;
-  std::map<std::string, Pose> T_tool_sensor;  ///< "tool/sensor" -> X
-  std::vector<std::string> calibrated_tools;
-  nlohmann::json handeye_json = nlohmann::json::array();
   fmt::print("1. hand-eye calibration (AX = YB) per EM sensor:\n");
-  for (ToolDefinition& tool : measured) {
-    if (!tool.has_optical() || !tool.has_em()) continue;
-    bool tool_ok = true;
-    for (ToolSensor& sensor : tool.sensors) {
-      std::vector<Pose> A, B;
-      for (const session::DwellRecord& r : *records) {
-        if (r.tool == tool.name && r.sensor == sensor.name) {
-          A.push_back(r.T_opt_tool);
-          B.push_back(r.T_em_sensor);
-        }
-      }
-      if (sensor.dof != 6) {
-        problems.push_back(fmt::format("{}/{}: 5-DOF sensors are not calibrated by this command yet", tool.name,
-                                       sensor.name));
-        tool_ok = false;
-        continue;
-      }
-      if (A.size() < 3) {
-        problems.push_back(fmt::format("{}/{}: {} dwells, hand-eye calibration needs at least 3 (collect more)",
-                                       tool.name, sensor.name, A.size()));
-        tool_ok = false;
-        continue;
-      }
-      auto he = registration::solve_hand_eye(A, B);
-      const double rotation_median_deg =
-          he && !he->rotation_residuals_deg.empty() ? summarize(he->rotation_residuals_deg).median : kNaN;
-      if (!he) {
-        problems.push_back(fmt::format("{}/{}: {}", tool.name, sensor.name, he.error().message));
-        tool_ok = false;
-        continue;
-      }
-      fmt::print("   {}/{}: {} dwells, {} rejected, position residual RMS {:.3f} mm (max {:.3f}), rotation {:.3f} deg "
-                 "median, rotation spread {:.0f} deg{}\n",
-                 tool.name, sensor.name, A.size(), he->rejected.size(), he->position_residual_rms_mm,
-                 he->position_residual_max_mm, rotation_median_deg, he->rotation_spread_deg,
-                 he->usable() ? "" : fmt::format(": NOT USABLE ({})", he->degeneracy()));
-      handeye_json.push_back({{"tool", tool.name},
-                              {"sensor", sensor.name},
-                              {"dwells", A.size()},
-                              {"rejected", he->rejected.size()},
-                              {"position_residual_rms_mm", finite_or_null(he->position_residual_rms_mm)},
-                              {"position_residual_max_mm", finite_or_null(he->position_residual_max_mm)},
-                              {"rotation_residual_median_deg", finite_or_null(rotation_median_deg)},
-                              {"rotation_spread_deg", he->rotation_spread_deg},
-                              {"usable", he->usable()},
-                              {"degeneracy", he->degeneracy()}});
-      if (!he->usable()) {
-        problems.push_back(fmt::format("{}/{}: hand-eye calibration not usable: {}", tool.name, sensor.name,
-                                       he->degeneracy()));
-        tool_ok = false;
-        continue;
-      }
-      sensor.T_tool_sensor = he->T_marker_sensor;
-      sensor.measured = true;
-      sensor.provenance = fmt::format("calibrate-session {} ({}): hand-eye over {} dwells, {:.3f} mm RMS", dir.string(),
-                                      utc_now(), A.size(), he->position_residual_rms_mm);
-      T_tool_sensor[tool.name + "/" + sensor.name] = he->T_marker_sensor;
-    }
-    if (tool_ok) calibrated_tools.push_back(tool.name);
+  const session::ToolSensorCalibration sensors =
+      session::calibrate_tool_sensors(*tools, *records, fmt::format("calibrate-session {} ({})", dir.string(), utc_now()));
+  problems = sensors.problems;
+  const std::vector<ToolDefinition>& measured = sensors.tools;
+  const std::vector<std::string>& calibrated_tools = sensors.calibrated_tools;
+  nlohmann::json handeye_json = nlohmann::json::array();
+  for (const session::SensorHandEye& he : sensors.sensors) {
+    fmt::print("   {}/{}: {} dwells, {} rejected, position residual RMS {:.3f} mm (max {:.3f}), rotation {:.3f} deg "
+               "median, rotation spread {:.0f} deg{}\n",
+               he.tool, he.sensor, he.dwells, he.rejected, he.position_residual_rms_mm, he.position_residual_max_mm,
+               he.rotation_residual_median_deg, he.rotation_spread_deg,
+               he.usable ? "" : fmt::format(": NOT USABLE ({})", he.degeneracy));
+    handeye_json.push_back({{"tool", he.tool},
+                            {"sensor", he.sensor},
+                            {"dwells", he.dwells},
+                            {"rejected", he.rejected},
+                            {"position_residual_rms_mm", finite_or_null(he.position_residual_rms_mm)},
+                            {"position_residual_max_mm", finite_or_null(he.position_residual_max_mm)},
+                            {"rotation_residual_median_deg", finite_or_null(he.rotation_residual_median_deg)},
+                            {"rotation_spread_deg", he.rotation_spread_deg},
+                            {"usable", he.usable},
+                            {"degeneracy", he.degeneracy}});
   }
   report["handeye"] = handeye_json;
   if (calibrated_tools.empty()) {
@@ -200,24 +147,8 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   }
 
   // --- 2. pairs, registration and field model ------------------------------------------------
-  io::CalibrationPairs pairs;
   std::vector<std::size_t> pair_record;
-  for (std::size_t i = 0; i < records->size(); ++i) {
-    const session::DwellRecord& r = (*records)[i];
-    const auto x = T_tool_sensor.find(r.tool + "/" + r.sensor);
-    if (x == T_tool_sensor.end() ||
-        std::find(calibrated_tools.begin(), calibrated_tools.end(), r.tool) == calibrated_tools.end()) {
-      continue;
-    }
-    const Pose T_opt_sensor = r.T_opt_tool * x->second;
-    pairs.p_em.push_back(r.T_em_sensor.translation());
-    pairs.q_em.push_back(r.T_em_sensor.rotation());
-    pairs.p_opt.push_back(T_opt_sensor.translation());
-    pairs.q_opt.push_back(T_opt_sensor.rotation());
-    pairs.sensor.push_back(r.tool + "/" + r.sensor);
-    pairs.line.push_back(i + 2);
-    pair_record.push_back(i);
-  }
+  const io::CalibrationPairs pairs = session::dwell_calibration_pairs(*records, sensors, &pair_record);
   field::CalibrateOptions options;
   options.method = a.method;
   options.robust = a.robust;
@@ -249,65 +180,18 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
                    {"usable", fitted->usable()}};
 
   // --- 3. where it is weak: every cell held out in turn --------------------------------------
-  std::map<std::tuple<int, int, int>, std::vector<std::size_t>> cells;
-  for (std::size_t i = 0; i < pairs.size(); ++i) {
-    const Eigen::Vector3d& p = pairs.p_opt[i];
-    cells[{static_cast<int>(std::floor(p.x() / a.cell_mm)), static_cast<int>(std::floor(p.y() / a.cell_mm)),
-           static_cast<int>(std::floor(p.z() / a.cell_mm))}]
-        .push_back(i);
-  }
-  std::vector<CellCheck> checks;
-  if (fitted->usable() && cells.size() >= 3) {
-    field::CalibrateOptions held_out = options;
-    held_out.robust = false;
-    for (const auto& [cell, members] : cells) {
-      io::CalibrationPairs rest;
-      for (std::size_t i = 0; i < pairs.size(); ++i) {
-        if (std::find(members.begin(), members.end(), i) != members.end()) continue;
-        rest.p_em.push_back(pairs.p_em[i]);
-        rest.q_em.push_back(pairs.q_em[i]);
-        rest.p_opt.push_back(pairs.p_opt[i]);
-        rest.q_opt.push_back(pairs.q_opt[i]);
-        rest.line.push_back(pairs.line[i]);
-      }
-      CellCheck check;
-      check.cell = cell;
-      check.pairs = members.size();
-      auto without = field::calibrate(rest, held_out);
-      if (without && without->usable()) {
-        const field::EmCorrector corrector(without->calibration);
-        std::vector<double> errors;
-        for (const std::size_t i : members) {
-          const field::CorrectedReading r = corrector.correct(pairs.p_em[i]);
-          if (r.status == TrackingStatus::Ok && r.position_corrected) errors.push_back((r.p_opt_mm - pairs.p_opt[i]).norm());
-        }
-        check.predicted = errors.size();
-        if (!errors.empty()) {
-          const Summary s = summarize(errors);
-          check.mean_mm = s.mean;
-          check.max_mm = s.max;
-        }
-      }
-      checks.push_back(check);
-    }
-  }
-  std::vector<CellCheck> sorted = checks;
-  std::sort(sorted.begin(), sorted.end(), [](const CellCheck& x, const CellCheck& y) {
-    const double a_ = std::isfinite(x.max_mm) ? x.max_mm : -1.0;
-    const double b_ = std::isfinite(y.max_mm) ? y.max_mm : -1.0;
-    return a_ > b_;
-  });
+  const std::vector<session::CellCheck> sorted =
+      fitted->usable() ? session::held_out_cells(pairs, options, a.cell_mm) : std::vector<session::CellCheck>{};
+  const std::vector<session::CellCheck>& checks = sorted;
   std::size_t edge = 0;
-  for (const CellCheck& k : checks) edge += k.predicted == 0 ? 1 : 0;
+  for (const session::CellCheck& k : checks) edge += k.predicted == 0 ? 1 : 0;
   fmt::print("3. each of {} cells ({:.0f} mm) held out and predicted by a calibration made without it ({} at the edge "
              "of the others' support, not predicted); the weakest:\n",
              checks.size(), a.cell_mm, edge);
   nlohmann::json cells_json = nlohmann::json::array();
   for (std::size_t k = 0; k < sorted.size(); ++k) {
-    const CellCheck& ck = sorted[k];
-    const Eigen::Vector3d centre = (Eigen::Vector3d(std::get<0>(ck.cell), std::get<1>(ck.cell), std::get<2>(ck.cell)) +
-                                    Eigen::Vector3d::Constant(0.5)) *
-                                   a.cell_mm;
+    const session::CellCheck& ck = sorted[k];
+    const Eigen::Vector3d& centre = ck.centre_mm;
     if (k < 5 && ck.predicted > 0) {
       fmt::print("   cell at ({:.0f}, {:.0f}, {:.0f}) mm (optical frame): {} pairs, held-out error mean {:.2f} mm, max "
                  "{:.2f} mm{}\n",
@@ -364,49 +248,13 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   // EM latency against the optical: the motion between dwells of the sensor that moved most.
   auto optical_samples = io::read_device_csv(dir / "optical.csv", {0, Source::Optical});
   auto em_samples = io::read_device_csv(dir / "em.csv", {1, Source::Em});
-  std::optional<registration::ClockAlignmentReport> best;
-  std::string latency_why = "no tool moved enough";
+  session::LatencyBetweenDwells latency;
   if (optical_samples && em_samples) {
-    for (const ToolDefinition& tool : measured) {
-      if (!tool.has_optical() || std::find(calibrated_tools.begin(), calibrated_tools.end(), tool.name) ==
-                                     calibrated_tools.end()) {
-        continue;
-      }
-      const ToolSensor& sensor = tool.sensors[0];
-      std::vector<double> t_opt, t_em;
-      std::vector<Eigen::Vector3d> p_opt, p_em;
-      for (const Sample& s : *optical_samples) {
-        if (s.sensor_id != tool.optical->channel || s.status != TrackingStatus::Ok) continue;
-        if (!t_opt.empty() && s.time.host_s <= t_opt.back()) continue;
-        t_opt.push_back(s.time.host_s);
-        p_opt.push_back((s.pose * sensor.T_tool_sensor).translation());
-      }
-      for (const Sample& s : *em_samples) {
-        if (s.sensor_id != sensor.channel || s.status != TrackingStatus::Ok) continue;
-        if (!t_em.empty() && s.time.host_s <= t_em.back()) continue;
-        t_em.push_back(s.time.host_s);
-        p_em.push_back(s.pose.translation());
-      }
-      registration::ClockAlignmentOptions align;
-      align.max_offset_s = 1.0;   // one host clock: the latency difference is small
-      align.coarse_step_s = 0.01;
-      align.coarse_speed_window_s = 0.2;
-      align.refine.max_lag_s = 0.1;
-      align.segments = 4;
-      auto r = registration::align_clocks(t_opt, p_opt, t_em, p_em, align);
-      if (!r) {
-        latency_why = r.error().message;
-        continue;
-      }
-      if (!r->usable()) {
-        latency_why = r->degeneracy();
-        continue;
-      }
-      if (!best || r->reference_speed_sd_mm_s > best->reference_speed_sd_mm_s) best = *r;
-    }
+    latency = session::em_latency_between_dwells(*optical_samples, *em_samples, sensors);
   } else {
-    latency_why = !optical_samples ? optical_samples.error().message : em_samples.error().message;
+    latency.why_not = !optical_samples ? optical_samples.error().message : em_samples.error().message;
   }
+  const std::optional<registration::ClockAlignmentReport>& best = latency.best;
   if (best) {
     em.latency_s = field::DeviceFigure{optical_latency_s + best->offset_s, best->uncertainty_s, true,
                                        best->segments_used};
@@ -417,7 +265,7 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
                1000.0 * best->uncertainty_s, best->segments_used, best->correlation);
   } else {
     em.latency_s = field::DeviceFigure{optical_latency_s, std::numeric_limits<double>::quiet_NaN(), false, 0};
-    fmt::print("   EM latency: not measured ({}); assumed equal to the optical\n", latency_why);
+    fmt::print("   EM latency: not measured ({}); assumed equal to the optical\n", latency.why_not);
   }
   fmt::print("   optical jitter {:.3f} mm per axis (median of {} dwells)\n", optical.jitter_mm.value, opt_sd.size());
   report["em_jitter"] = {{"sigma_ref_mm", law.sigma_ref_mm},      {"range_ref_mm", law.range_ref_mm},
@@ -437,7 +285,7 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   c.created_utc = utc_now();
   c.source = dir.string();
   c.sensor_offsets.clear();
-  for (const auto& [name, X] : T_tool_sensor) c.sensor_offsets.push_back(field::SensorOffset{name, X, "hand-eye", kNaN});
+  for (const auto& [name, X] : sensors.T_tool_sensor) c.sensor_offsets.push_back(field::SensorOffset{name, X, "hand-eye", kNaN});
 
   for (const std::string& p : problems) fmt::print(stderr, "  problem: {}\n", p);
   report["problems"] = problems;

@@ -2,6 +2,7 @@
 # CLI. It never links the simulator (docs/architecture.md, layering rule).
 hybridtrack_module(session
   SOURCES
+    calibration_steps.cpp
     collector.cpp
     device_session.cpp
     dwell_detector.cpp
@@ -17,6 +18,7 @@ hybridtrack_module(session
     hybridtrack::fusion
     hybridtrack::igtl  # session_outputs.hpp: the server's options and figures
     hybridtrack::io    # session_outputs.hpp: the recording's header
+    hybridtrack::registration  # calibration_steps.hpp: the clock alignment's report
   PRIVATE_DEPS
     fmt::fmt
     spdlog::spdlog)
