@@ -105,24 +105,10 @@ void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) 
   read_choice(table, "hemisphere", {"forward", "aft", "upper", "lower", "left", "right"}, config.hemisphere);
   read_choice(table, "acquisition", {"stream", "point"}, config.acquisition);
   read_choice(table, "reply", {"bx", "tx"}, config.reply);
-  if (const toml::node* node = find(table, "plus_transforms")) {
-    const std::string path = key_path_child(table.path, "plus_transforms");
-    const toml::array* array = node->as_array();
-    if (array == nullptr) fail_type(*node, path, "an array of transform names (\"StylusToTracker\")");
-    config.plus_transforms.clear();
-    for (std::size_t i = 0; i < array->size(); ++i) {
-      config.plus_transforms.push_back(non_empty_string((*array)[i], key_path_element(path, i)));
-    }
+  if (find(table, "plus_transforms") != nullptr) {
+    config.plus_transforms = unique_strings(table, "plus_transforms", "transform names (\"StylusToTracker\")");
   }
-  if (const toml::node* node = find(table, "tool_files")) {
-    const std::string path = key_path_child(table.path, "tool_files");
-    const toml::array* array = node->as_array();
-    if (array == nullptr) fail_type(*node, path, "an array of file paths");
-    config.tool_files.clear();
-    for (std::size_t i = 0; i < array->size(); ++i) {
-      config.tool_files.push_back(non_empty_string((*array)[i], key_path_element(path, i)));
-    }
-  }
+  if (find(table, "tool_files") != nullptr) config.tool_files = unique_strings(table, "tool_files", "file paths");
 
   // Each key belongs to a driver; a required one must be there.
   const auto only_for = [&](std::string_view key, std::initializer_list<std::string_view> drivers) {

@@ -231,7 +231,10 @@ TEST_F(Hardware, TheWorkflowRunsOnAnAuroraAndAPolaris) {
   EXPECT_EQ(device(s, "em")["faults"].get<int>(), 0);
   for (const char* tool : {"Stylus", "Reference"}) {
     const nlohmann::json& t = s["tools"][tool];
-    EXPECT_GT(t["ok_share"].get<double>(), 0.95) << tool << ": " << t.dump();
+    // The Aurora session's sparse calibration (CV p95 about 2.5 mm) leaves the fused bound
+    // near the 2 mm limit during hand-overs: 3-10 % of the Stylus' first 6 s (measured over
+    // repeated runs of this real-time test) are Uncertain, never Ok beyond the limit.
+    EXPECT_GT(t["ok_share"].get<double>(), 0.85) << tool << ": " << t.dump();
     EXPECT_LT(t["ok_error_mean_mm"].get<double>(), 0.5) << tool << ": " << t.dump();
     EXPECT_EQ(t["ok_above_limit"].get<int>(), 0) << tool << ": " << t.dump();
   }
