@@ -103,6 +103,7 @@ add_dependencies(hardware_test hybridtrack)
 hybridtrack_test(sim_test
   SOURCES sim/em_field_test.cpp sim/em_solver_test.cpp sim/occluders_test.cpp sim/optical_tracker_test.cpp
           sim/scene_file_test.cpp sim/trajectory_test.cpp sim/world_test.cpp sim/temporal_offset_test.cpp
+          sim/world_family_test.cpp
   DEPS hybridtrack::sim hybridtrack::registration fmt::fmt)
 target_compile_definitions(sim_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -5,7 +5,6 @@
 #include <unistd.h>
 
 #include "hybridtrack/field/calibration_file.hpp"
-#include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "hybridtrack/simdevices/scenario_calibration.hpp"
 
@@ -22,12 +21,9 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
   }
   simdevices::ScenarioCalibrationOptions options;
   options.calibrate.method = request.method;
-  std::string scene_text(sim::builtin_scenario_text(request.scenario));
-  if (scene_text.empty()) {
-    auto text = io::read_text_file(request.scenario);
-    if (!text) return std::unexpected(text.error());
-    scene_text = std::move(*text);
-  }
+  auto identity = sim::scenario_identity(request.scenario);
+  if (!identity) return std::unexpected(identity.error());
+  const std::string scene_text = std::move(*identity);
   // The calibration run's files are only needed for the fit.
   options.run_dir = std::filesystem::temp_directory_path() /
                     fmt::format("hybridtrack-calibration-run-{}", static_cast<long>(::getpid()));

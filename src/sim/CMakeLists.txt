@@ -22,6 +22,7 @@ hybridtrack_module(sim
     simulation_files.cpp
     trajectory.cpp
     world.cpp
+    world_family.cpp
     ${embedded_header}
   PUBLIC_DEPS
     hybridtrack::core

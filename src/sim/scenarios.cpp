@@ -7,7 +7,9 @@
 #include <fmt/ranges.h>
 
 #include "embedded_scenarios.hpp"
+#include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/sim/scene_file.hpp"
+#include "hybridtrack/sim/world_family.hpp"
 
 namespace hybridtrack::sim {
 
@@ -27,6 +29,9 @@ std::string_view builtin_scenario_text(std::string_view name) {
 }
 
 Result<Scene> load_scenario(std::string_view name_or_path) {
+  auto world = parse_world_name(name_or_path);
+  if (!world) return std::unexpected(world.error());
+  if (*world) return generate_world(**world);
   if (const std::string_view text = builtin_scenario_text(name_or_path); !text.empty()) {
     return parse_scene(text, fmt::format("scenario {}", name_or_path));
   }
@@ -37,6 +42,14 @@ Result<Scene> load_scenario(std::string_view name_or_path) {
                                                  name_or_path, fmt::join(builtin_scenario_names(), ", ")));
   }
   return read_scene_file(path);
+}
+
+Result<std::string> scenario_identity(std::string_view name_or_path) {
+  auto world = parse_world_name(name_or_path);
+  if (!world) return std::unexpected(world.error());
+  if (*world) return fmt::format("world:{} (generator {})", **world, kWorldGeneratorVersion);
+  if (const std::string_view text = builtin_scenario_text(name_or_path); !text.empty()) return std::string(text);
+  return io::read_text_file(std::filesystem::path(name_or_path));
 }
 
 }  // namespace hybridtrack::sim

@@ -495,8 +495,13 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
   for (const char* role : {"optical", "em"}) {
     EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
   }
+  // The same tracking: each tool's Ok share as from the device files (a sanitizer build may
+  // drop samples at 20 times real time, both runs alike).
   for (const char* tool : {"Reference", "Stylus"}) {
-    EXPECT_GT(summaries[0]["tools"][tool]["ok_share"].get<double>(), 0.9) << tool;
+    const double plus = summaries[0]["tools"][tool]["ok_share"].get<double>();
+    const double csv = summaries[1]["tools"][tool]["ok_share"].get<double>();
+    EXPECT_GT(plus, 0.5) << tool;
+    EXPECT_NEAR(plus, csv, 0.05) << tool;
   }
 }
 
