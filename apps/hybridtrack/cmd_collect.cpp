@@ -131,15 +131,16 @@ int run_collect(const CollectArgs& a) {
   setup.simulated = false;
   setup.config = config;
   setup.tool_definitions = *tools;
-  const auto start = std::chrono::steady_clock::now();
+  auto start = std::chrono::steady_clock::now();  // set again once the devices are made (as in run)
   const double pace = config.optical.hardware() || config.em.hardware() ? 1.0 : a.speed;
-  const auto session_clock = [start, pace] {
+  const auto session_clock = [&start, pace] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() * pace;
   };
   auto made = make_run_devices(setup, session_clock, pace, std::numeric_limits<double>::infinity());
   if (!made) return made.error();
   RunDevices& run_devices = *made;
   for (const RunDevice& d : run_devices.devices) fmt::print("device {}\n", d.description);
+  start = std::chrono::steady_clock::now();
 
   std::mutex inbox_mutex;
   std::vector<Sample> inbox;

@@ -125,9 +125,12 @@ int run_live(const RunArgs& a) {
   // simulated and replayed devices), or with --speed 0 the simulated world as one stream.
   const double speed = config.simulation.speed;
   const bool one_stream = config.optical.driver == "sim" && config.em.driver == "sim" && speed == 0.0;
-  const auto start = std::chrono::steady_clock::now();
+  // The session clock starts once the devices are made (set again below): reading a large
+  // replayed file must not eat into its replay, which at --speed 20 would release the first
+  // seconds' samples in one burst. No tracker reads the clock before its runner starts.
+  auto start = std::chrono::steady_clock::now();
   const std::optional<ProcessMemory> memory_start = process_memory();
-  const auto session_clock = [start, pace = speed > 0.0 ? speed : 1.0] {
+  const auto session_clock = [&start, pace = speed > 0.0 ? speed : 1.0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() * pace;
   };
   RunDevices run_devices;
@@ -142,6 +145,7 @@ int run_live(const RunArgs& a) {
     }
     for (const RunDevice& d : run_devices.devices) fmt::print("device {}\n", d.description);
   }
+  start = std::chrono::steady_clock::now();
   // Emulated hardware measures the scenario at scene time = UTC - epoch (`emulate --epoch`):
   // with the same epoch the run knows the truth too. The scene then only judges the poses;
   // nothing of it reaches the estimator.
