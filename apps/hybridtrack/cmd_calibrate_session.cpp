@@ -180,17 +180,16 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
                    {"usable", fitted->usable()}};
 
   // --- 3. where it is weak: every cell held out in turn --------------------------------------
-  const std::vector<session::CellCheck> sorted =
+  const std::vector<session::CellCheck> cells =
       fitted->usable() ? session::held_out_cells(pairs, options, a.cell_mm) : std::vector<session::CellCheck>{};
-  const std::vector<session::CellCheck>& checks = sorted;
   std::size_t edge = 0;
-  for (const session::CellCheck& k : checks) edge += k.predicted == 0 ? 1 : 0;
+  for (const session::CellCheck& k : cells) edge += k.predicted == 0 ? 1 : 0;
   fmt::print("3. each of {} cells ({:.0f} mm) held out and predicted by a calibration made without it ({} at the edge "
              "of the others' support, not predicted); the weakest:\n",
-             checks.size(), a.cell_mm, edge);
+             cells.size(), a.cell_mm, edge);
   nlohmann::json cells_json = nlohmann::json::array();
-  for (std::size_t k = 0; k < sorted.size(); ++k) {
-    const session::CellCheck& ck = sorted[k];
+  for (std::size_t k = 0; k < cells.size(); ++k) {
+    const session::CellCheck& ck = cells[k];
     const Eigen::Vector3d& centre = ck.centre_mm;
     if (k < 5 && ck.predicted > 0) {
       fmt::print("   cell at ({:.0f}, {:.0f}, {:.0f}) mm (optical frame): {} pairs, held-out error mean {:.2f} mm, max "
