@@ -435,6 +435,15 @@ std::string plus_name(bool em, int channel) {
   return (em ? "Sensor" : "Tool") + std::to_string(channel) + (em ? "ToEMTracker" : "ToTracker");
 }
 
+/// The replay speed of the Ok-share comparisons: a sanitizer build running beside other tests
+/// drops samples at 20 times real time (under TSan 92 % against 99.7 % Ok in one of two
+/// otherwise equal runs), so it replays slower.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr const char* kSessionSpeed = "6";
+#else
+constexpr const char* kSessionSpeed = "20";
+#endif
+
 // A PLUS sequence file with both trackers' transforms on one clock, as PlusServer records a
 // Polaris and an Aurora (ToolReferenceFrame "Tracker" and "EMTracker"): replayed with
 // `file_format = "plus"` for both devices it gives what the session's own device files give.
@@ -488,15 +497,15 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
   const char* names[2] = {"plus", "csv"};
   for (int k = 0; k < 2; ++k) {
     const auto r = run(std::string("run --config ") + path(std::string(names[k]) + ".toml") +
-                       " --speed 20 --view none --summary-json " + path(std::string(names[k]) + ".json"));
+                       " --speed " + kSessionSpeed + " --view none --summary-json " +
+                       path(std::string(names[k]) + ".json"));
     ASSERT_EQ(r.exit_code, 0) << r.output;
     summaries[k] = read_json(std::string(names[k]) + ".json");
   }
   for (const char* role : {"optical", "em"}) {
     EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
   }
-  // The same tracking: each tool's Ok share as from the device files (a sanitizer build may
-  // drop samples at 20 times real time, both runs alike).
+  // The same tracking: each tool's Ok share as from the device files.
   for (const char* tool : {"Reference", "Stylus"}) {
     const double plus = summaries[0]["tools"][tool]["ok_share"].get<double>();
     const double csv = summaries[1]["tools"][tool]["ok_share"].get<double>();
