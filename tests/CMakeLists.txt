@@ -32,6 +32,7 @@ hybridtrack_test(registration_test
           registration/offset_search_test.cpp
           registration/temporal_calibration_test.cpp
           registration/clock_alignment_test.cpp
+          registration/registered_time_offset_test.cpp
   DEPS hybridtrack::registration)
 
 hybridtrack_test(field_test

@@ -8,6 +8,7 @@ hybridtrack_module(registration
     robust_registration.cpp
     temporal_calibration.cpp
     clock_alignment.cpp
+    registered_time_offset.cpp
   PUBLIC_DEPS
     hybridtrack::core
   PRIVATE_DEPS
