@@ -140,7 +140,10 @@ int run_guarantee(const GuaranteeArgs& a) {
     return kExitInputError;
   }
   if (!calibration->warning.empty()) fmt::print(stderr, "warning: {}\n", calibration->warning);
-  if (!a.quiet) fmt::print(stderr, "guarantee: calibration {}\n", calibration->origin);
+  if (!a.quiet) {
+    fmt::print(stderr, "guarantee: calibration {}\n", calibration->origin);
+    for (const std::string& note : calibration->notes) fmt::print(stderr, "guarantee: {}\n", note);
+  }
 
   experiments::GuaranteeOptions options;
   options.seeds = a.seeds;

@@ -121,6 +121,7 @@ std::expected<RunSetup, int> prepare_run(session::RunConfig config, bool quiet) 
   if (!quiet) {
     fmt::print("calibration: {}: {} model, registration FRE {:.2f} mm, field CV RMS {:.2f} mm, p95 {:.2f} mm\n",
                s.calibration.origin, cal.method(), cal.registration.fre_rms_mm, cal.fit.cv_rms_mm, cal.fit.cv_p95_mm);
+    for (const std::string& note : s.calibration.notes) fmt::print("calibration: {}\n", note);
   }
 
   sim::Scene run_scene = s.scene;

@@ -1,5 +1,6 @@
 #include "startup_calibration.hpp"
 
+#include <atomic>
 #include <fmt/format.h>
 
 #include <unistd.h>
@@ -24,15 +25,18 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
   auto identity = sim::scenario_identity(request.scenario);
   if (!identity) return std::unexpected(identity.error());
   const std::string scene_text = std::move(*identity);
-  // The calibration run's files are only needed for the fit.
+  // The calibration run's files are only needed for the fit; one folder per call, so that
+  // threads calibrating several worlds do not share one.
+  static std::atomic<unsigned> calls{0};
   options.run_dir = std::filesystem::temp_directory_path() /
-                    fmt::format("hybridtrack-calibration-run-{}", static_cast<long>(::getpid()));
+                    fmt::format("hybridtrack-calibration-run-{}-{}", static_cast<long>(::getpid()), calls++);
   if (request.cache_dir == "none") {
     auto fitted = simdevices::calibrate_scenario(scene, options);
     std::error_code ec;
     std::filesystem::remove_all(options.run_dir, ec);
     if (!fitted) return std::unexpected(fitted.error());
     out.calibration = std::move(fitted->calibration);
+    out.notes = std::move(fitted->device_notes);
     out.origin = fmt::format("fitted to a {:.1f} s calibration run (not cached)", fitted->calibrated_until_s);
     return out;
   }
@@ -43,6 +47,7 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
   std::filesystem::remove_all(options.run_dir, ec);
   if (!cached) return std::unexpected(cached.error());
   out.calibration = std::move(cached->calibration);
+  out.notes = std::move(cached->device_notes);
   out.origin = cached->from_cache ? fmt::format("cached in {}", cache_dir.string())
                                   : fmt::format("fitted to a {:.1f} s calibration run (cached in {})",
                                                 cached->calibrated_until_s, cache_dir.string());

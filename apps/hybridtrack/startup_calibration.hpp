@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/field/calibration.hpp"
@@ -26,6 +27,8 @@ struct StartupCalibration {
   field::Calibration calibration;
   std::string origin;  ///< "file X", "cache X", "fitted to a 200.0 s calibration run (cached in X)"
   std::string warning;  ///< non-empty: say it (the cache could not be written)
+  /// A start-up calibration's account of its device figures and pairs, one line each.
+  std::vector<std::string> notes;
 };
 
 /// Loads or fits the calibration for `scene` (its own seed). The message names what failed.

@@ -222,6 +222,12 @@ Result<json> calibration_to_json(const Calibration& c) {
   j["sensor_offsets"] = std::move(offsets);
   j["devices"] = json{{"em", device_figures_json(c.em_figures)}, {"optical", device_figures_json(c.optical_figures)}};
   j["tools"] = c.tools;
+  if (c.bound_coverage.measured) {
+    j["bound_coverage"] = json{{"extra_mm", c.bound_coverage.extra_mm},
+                               {"gaps", c.bound_coverage.gaps},
+                               {"poses", c.bound_coverage.poses},
+                               {"share_beyond", c.bound_coverage.share_beyond}};
+  }
   j["volume_margin_mm"] = c.volume_margin_mm;
   j["out_of_volume"] = std::string(to_string(c.out_of_volume));
   if (c.model) {
@@ -352,6 +358,25 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
       if (!t.is_string()) return error(ErrorCode::Parse, "tools: expected an array of tool names");
       c.tools.push_back(t.get<std::string>());
     }
+  }
+
+  if (const auto coverage = j.find("bound_coverage"); coverage != j.end()) {
+    if (!coverage->is_object()) return error(ErrorCode::Parse, "bound_coverage: expected an object");
+    auto factor = jf::number_at(*coverage, "extra_mm", "bound_coverage");
+    if (!factor) return wrap(factor.error());
+    auto gaps = jf::number_at(*coverage, "gaps", "bound_coverage");
+    if (!gaps) return wrap(gaps.error());
+    auto poses = jf::number_at(*coverage, "poses", "bound_coverage");
+    if (!poses) return wrap(poses.error());
+    auto share = jf::number_at(*coverage, "share_beyond", "bound_coverage");
+    if (!share) return wrap(share.error());
+    if (!(*factor >= 0.0) || *gaps < 0.0 || *poses < 0.0 || !(*share >= 0.0 && *share <= 1.0)) {
+      return error(ErrorCode::Parse, fmt::format("bound_coverage: extra_mm {} must be >= 0, gaps {} and poses {} >= 0, "
+                                                 "share_beyond {} in [0, 1]",
+                                                 *factor, *gaps, *poses, *share));
+    }
+    c.bound_coverage = BoundCoverage{true, *factor, static_cast<std::size_t>(*gaps), static_cast<std::size_t>(*poses),
+                                     *share};
   }
 
   auto margin = jf::number_at(j, "volume_margin_mm", "");

@@ -1,5 +1,6 @@
 #include "hybridtrack/field/cross_validation.hpp"
 
+#include <cstdint>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -162,6 +163,36 @@ Volume supported_volume(const std::vector<Eigen::Vector3d>& points_em, double ce
           for (std::size_t dj = j == 0 ? 0 : j - 1; dj <= std::min(j + 1, n[1] - 1); ++dj)
             for (std::size_t di = i == 0 ? 0 : i - 1; di <= std::min(i + 1, n[0] - 1); ++di)
               v.supported[di + n[0] * (dj + n[1] * dk)] = 1;
+      }
+  // The hull's interior: a cell with supported cells on both sides along all three axes lies
+  // between the samples, however sparse they are (an orthogonal hull: within the convex
+  // hull, short of its slanted faces).
+  const auto at = [&](std::size_t i, std::size_t j, std::size_t k) { return i + n[0] * (j + n[1] * k); };
+  const std::vector<std::uint8_t> dilated = v.supported;
+  // First and last supported index of every line along each axis.
+  struct Span {
+    std::size_t first = SIZE_MAX, last = 0;
+  };
+  std::vector<Span> along_x(n[1] * n[2]), along_y(n[0] * n[2]), along_z(n[0] * n[1]);
+  for (std::size_t k = 0; k < n[2]; ++k)
+    for (std::size_t j = 0; j < n[1]; ++j)
+      for (std::size_t i = 0; i < n[0]; ++i) {
+        if (dilated[at(i, j, k)] == 0) continue;
+        for (auto [span, m] : {std::pair{&along_x[j + n[1] * k], i}, std::pair{&along_y[i + n[0] * k], j},
+                               std::pair{&along_z[i + n[0] * j], k}}) {
+          span->first = std::min(span->first, m);
+          span->last = std::max(span->last, m);
+        }
+      }
+  const auto between = [](const Span& s, std::size_t m) { return s.first != SIZE_MAX && s.first < m && m < s.last; };
+  for (std::size_t k = 0; k < n[2]; ++k)
+    for (std::size_t j = 0; j < n[1]; ++j)
+      for (std::size_t i = 0; i < n[0]; ++i) {
+        if (dilated[at(i, j, k)] != 0) continue;
+        if (between(along_x[j + n[1] * k], i) && between(along_y[i + n[0] * k], j) &&
+            between(along_z[i + n[0] * j], k)) {
+          v.supported[at(i, j, k)] = 1;
+        }
       }
   return v;
 }

@@ -12,6 +12,7 @@ EngineOptions default_engine_options(FusionMode mode, const detection::NoiseMode
   o.fusion.mode = mode;
   o.detectors.noise = noise;
   if (std::isfinite(calibration.fit.cv_p95_mm)) o.fusion.calibration_allowance_mm = calibration.fit.cv_p95_mm;
+  if (calibration.bound_coverage.measured) o.fusion.em_systematic_extra_mm = calibration.bound_coverage.extra_mm;
   if (mode == FusionMode::Arbitration) {
     o.detectors.detectors = 1u << detection::detector_index("pair-distance");
     o.detectors.fixed_threshold_mm = 1.0;

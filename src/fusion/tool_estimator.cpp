@@ -53,6 +53,10 @@ Result<void> validate(const FusionOptions& o) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("max_handover_mm {} is not finite and >= 0", o.max_handover_mm));
   }
+  if (!(std::isfinite(o.em_systematic_extra_mm) && o.em_systematic_extra_mm >= 0.0)) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("em_systematic_extra_mm {} is not finite and >= 0", o.em_systematic_extra_mm));
+  }
   if (!positive(o.em_reset_after_s)) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("em_reset_after_s {} is not finite and > 0", o.em_reset_after_s));
@@ -283,9 +287,10 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
       systematic = so2 / (so2 + se2) * em_systematic_mm(t_s);
     }
   } else if (last_em_fused_s_ > -kInf) {
-    systematic = em_systematic_mm(t_s);
+    systematic = em_systematic_mm(t_s) + options_.em_systematic_extra_mm;
   }
   out.error_bound_mm = options_.bound_sigmas * sigma + systematic + offset.norm();
+  out.error_bound_systematic_mm = systematic;
   out.source = source;
 
   const bool em_distorted_now = em_status_ == TrackingStatus::Distorted && t_s - em_.t_s <= lim.max_em_age_s;
@@ -298,6 +303,8 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
     }
   } else if (!optical_current && em_distorted_now) {
     out.status = TrackingStatus::Distorted;
+  } else if (!optical_current && em_status_ == TrackingStatus::OutOfVolume) {
+    out.status = TrackingStatus::Uncertain;  // EM alone and uncorrected: never Ok (em_input.hpp)
   } else {
     out.status = out.error_bound_mm <= lim.error_limit_mm ? TrackingStatus::Ok : TrackingStatus::Uncertain;
   }

@@ -2,11 +2,13 @@
 # CLI. It never links the simulator (docs/architecture.md, layering rule).
 hybridtrack_module(session
   SOURCES
+    bound_coverage.cpp
     calibration_steps.cpp
     collector.cpp
     device_session.cpp
     dwell_detector.cpp
     dwell_records_csv.cpp
+    freehand_pairs.cpp
     pose_csv_writer.cpp
     pose_tally.cpp
     replay_samples.cpp

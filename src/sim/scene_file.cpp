@@ -652,11 +652,17 @@ SceneEvent SceneReader::read_event(const TomlTable& table, double duration_s) co
 
 Scene SceneReader::read(const toml::table& root) {
   const TomlTable top{&root, "", 0};
-  check_keys(top, {"name", "seed", "duration_s", "optical", "em", "tools", "distorters", "occluders", "events"});
+  check_keys(top, {"name", "seed", "duration_s", "calibration_until_s", "optical", "em", "tools", "distorters",
+                   "occluders", "events"});
   Scene scene;
   scene.name = string(top, "name");
   scene.seed = seed(top, "seed");
   scene.duration_s = number(top, "duration_s", Domain::Positive);
+  scene.calibration_until_s = optional_number(top, "calibration_until_s", Domain::Positive);
+  if (scene.calibration_until_s && *scene.calibration_until_s > scene.duration_s) {
+    fail_value(need(top, "calibration_until_s"), "calibration_until_s",
+               fmt::format("<= duration_s = {}", scene.duration_s));
+  }
 
   read_optical(as_table(need(top, "optical"), "optical"), scene);
   read_em(as_table(need(top, "em"), "em"), scene);

@@ -201,6 +201,7 @@ Result<Scene> generate_world(std::uint64_t world_seed, double duration_s) {
   scene.name = fmt::format("world:{}", world_seed);
   scene.seed = world_seed;
   scene.duration_s = duration_s;
+  scene.calibration_until_s = kNavigationStartS;  // the free-hand sweep: the user's calibration
   Draw draw(world_seed);
 
   const auto find_tool = [&](std::string_view name) {

@@ -1,5 +1,6 @@
 hybridtrack_module(simdevices
   SOURCES
+    device_figures.cpp
     em_noise_model.cpp
     environment_change.cpp
     sim_session.cpp

@@ -15,6 +15,12 @@
 #include "hybridtrack/io/text_file.hpp"
 #include "hybridtrack/sim/simulation_files.hpp"
 #include "hybridtrack/sim/world.hpp"
+#include "hybridtrack/session/bound_coverage.hpp"
+#include "hybridtrack/session/calibration_steps.hpp"
+#include "hybridtrack/session/collector.hpp"
+#include "hybridtrack/session/freehand_pairs.hpp"
+#include "hybridtrack/simdevices/device_figures.hpp"
+#include "hybridtrack/simdevices/sim_session.hpp"
 #include "hybridtrack/simdevices/environment_change.hpp"
 
 #ifndef HYBRIDTRACK_VERSION
@@ -57,6 +63,78 @@ std::string sim_device(const sim::Scene& scene) {
   return fmt::format("sim:{}", scene.name);
 }
 
+/// The calibration session's pairs file in the run folder.
+constexpr const char* kSessionPairsFileName = "session-pairs.csv";
+
+/// A dwell needs this many records before the dwells alone make the calibration.
+constexpr std::size_t kMinDwellPairs = 12;
+
+struct SessionPairs {
+  io::CalibrationPairs pairs;
+  std::vector<double> t_s;  ///< per pair: its host time (s)
+  std::string how;  ///< one line: dwells or free-hand, how many
+};
+
+/// The pairs a calibration session makes of the samples: the dwells the collector finds
+/// (calibrate-session's protocol) when there are enough of them, else slow free-hand motion
+/// with the latencies the figures measured.
+Result<SessionPairs> session_pairs(const SimDeviceSamples& samples, const SimDeviceFigures& figures) {
+  SessionPairs out;
+  auto collector = session::Collector::create(samples.tools);
+  if (!collector) return std::unexpected(collector.error());
+  std::size_t e = 0;
+  for (const Sample& o : samples.optical) {
+    // Both devices in host receive order, as a collection sees them.
+    while (e < samples.em.size() && samples.em[e].time.host_s <= o.time.host_s) collector->push(samples.em[e++]);
+    collector->push(o);
+  }
+  while (e < samples.em.size()) collector->push(samples.em[e++]);
+  collector->finish();
+  session::ToolSensorCalibration calibrated;
+  calibrated.tools = samples.tools;
+  for (const ToolDefinition& t : samples.tools) {
+    if (!t.has_optical() || !t.has_em()) continue;
+    calibrated.calibrated_tools.push_back(t.name);
+    for (const ToolSensor& s : t.sensors) calibrated.T_tool_sensor[t.name + "/" + s.name] = s.T_tool_sensor;
+  }
+  std::vector<std::size_t> record;
+  out.pairs = session::dwell_calibration_pairs(collector->records(), calibrated, &record);
+  if (out.pairs.size() >= kMinDwellPairs) {
+    for (const std::size_t r : record) out.t_s.push_back(collector->records()[r].t_end_s);
+    out.how = fmt::format("calibration pairs: {} dwells found in the devices' samples", out.pairs.size());
+    return out;
+  }
+  session::FreehandPairOptions freehand;
+  freehand.optical_latency_s = figures.optical.latency_s.value;
+  freehand.em_latency_s = figures.em.latency_s.value;
+  out.pairs = session::freehand_pairs(samples.optical, samples.em, samples.tools, freehand);
+  for (const std::size_t i : out.pairs.line) out.t_s.push_back(samples.em[i].time.host_s);
+  if (out.pairs.size() == 0) {
+    return fail(ErrorCode::NotFound, "the calibration run has no pairs (no dwells and no slow free-hand motion of a "
+                                     "tool with a marker and EM sensors)");
+  }
+  out.how = fmt::format("calibration pairs: {} of slow free-hand motion (below {:.0f} mm/s, {:.0f} mm apart; {} dwells "
+                        "were too few)",
+                        out.pairs.size(), freehand.max_speed_mm_s, freehand.min_spacing_mm,
+                        collector->records().size());
+  return out;
+}
+
+/// Writes pairs as a pairs file (`io::read_calibration_pairs` reads it back).
+Result<void> write_pairs(const std::string& path, const io::CalibrationPairs& pairs) {
+  std::string text = "sensor,em_x,em_y,em_z,em_qw,em_qx,em_qy,em_qz,opt_x,opt_y,opt_z,opt_qw,opt_qx,opt_qy,opt_qz\n";
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto& pe = pairs.p_em[i];
+    const auto& qe = pairs.q_em[i];
+    const auto& po = pairs.p_opt[i];
+    const auto& qo = pairs.q_opt[i];
+    text += fmt::format("{},{:.6f},{:.6f},{:.6f},{:.9f},{:.9f},{:.9f},{:.9f},{:.6f},{:.6f},{:.6f},{:.9f},{:.9f},{:.9f},{:.9f}\n",
+                        pairs.sensor[i], pe.x(), pe.y(), pe.z(), qe.w(), qe.x(), qe.y(), qe.z(), po.x(), po.y(),
+                        po.z(), qo.w(), qo.x(), qo.y(), qo.z());
+  }
+  return io::write_text_file_atomic(path, text);
+}
+
 /// A cache entry, or nullopt when it is missing, unreadable or not for `key`.
 std::optional<ScenarioCalibration> read_cache_entry(const std::filesystem::path& entry, const std::string& key,
                                                     const sim::Scene& scene) {
@@ -87,6 +165,11 @@ std::optional<ScenarioCalibration> read_cache_entry(const std::filesystem::path&
   out.calibrated_until_s = until->get<double>();
   out.first_change_s = change->is_null() ? std::numeric_limits<double>::infinity() : change->get<double>();
   out.pairs_file = pairs->get<std::string>();
+  if (const nlohmann::json* notes = member("device_notes"); notes != nullptr && notes->is_array()) {
+    for (const nlohmann::json& n : *notes) {
+      if (n.is_string()) out.device_notes.push_back(n.get<std::string>());
+    }
+  }
   out.from_cache = true;
   return out;
 }
@@ -110,6 +193,7 @@ Result<void> write_cache_entry(const std::filesystem::path& entry, const std::st
   j["first_change_s"] =
       std::isfinite(result.first_change_s) ? nlohmann::json(result.first_change_s) : nlohmann::json(nullptr);
   j["pairs_file"] = result.pairs_file;
+  j["device_notes"] = result.device_notes;
   return io::write_text_file_atomic(entry / kSidecarFileName, j.dump(2) + "\n");
 }
 
@@ -145,8 +229,9 @@ Result<ScenarioCalibration> calibrate_scenario(const sim::Scene& scene, const Sc
   // The environment the calibration sees: everything before the first change.
   ScenarioCalibration out;
   out.first_change_s = first_environment_change_s(*world);
-  out.calibrated_until_s =
-      options.calibrate_until_s ? *options.calibrate_until_s : std::min(out.first_change_s, world->scene().duration_s);
+  out.calibrated_until_s = options.calibrate_until_s     ? *options.calibrate_until_s
+                           : scene.calibration_until_s ? *scene.calibration_until_s
+                                                       : std::min(out.first_change_s, world->scene().duration_s);
   if (!(out.calibrated_until_s > kMinCalibrationRunS)) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("{}: a calibration run of {:.2f} s is too short (the environment first changes at "
@@ -154,23 +239,57 @@ Result<ScenarioCalibration> calibrate_scenario(const sim::Scene& scene, const Sc
                             name, out.calibrated_until_s, out.first_change_s, kMinCalibrationRunS));
   }
 
+  // The run's files, for inspection (they hold the truth beside the devices' output).
   sim::SimulationFileOptions sim_options;
   sim_options.out_dir = options.run_dir;
   sim_options.duration_s = out.calibrated_until_s;
   auto summary = sim::write_simulation(*world, sim_options);
   if (!summary) return std::unexpected(summary.error().with_context(fmt::format("{}: calibration run", name)));
 
-  auto pairs = read_run_pairs(options.run_dir, out.pairs_file);
+  // A calibration session on the simulated devices: only what the host receives.
+  auto samples = sim_device_samples(scene, out.calibrated_until_s);
+  if (!samples) return std::unexpected(samples.error().with_context(fmt::format("{}: calibration run", name)));
+  SimDeviceFigures figures = measure_sim_device_figures(scene, *samples);
+  auto pairs = session_pairs(*samples, figures);
   if (!pairs) return std::unexpected(pairs.error().with_context(name));
-  auto fitted = field::calibrate(*pairs, options.calibrate);
+  out.pairs_file = (options.run_dir / kSessionPairsFileName).string();
+  if (auto w = write_pairs(out.pairs_file, pairs->pairs); !w) return std::unexpected(w.error());
+  figures.notes.push_back(pairs->how);
+
+  auto fitted = field::calibrate(pairs->pairs, options.calibrate);
   if (!fitted) return std::unexpected(fitted.error().with_context(fmt::format("{}: calibration", name)));
   if (!fitted->usable()) {
     return fail(ErrorCode::Degenerate, fmt::format("{}: calibration: {}", name, fitted->degeneracy()));
   }
   out.calibration = std::move(fitted->calibration);
+  refine_em_latency(*samples, out.calibration, figures);
+  // How far EM's bound must stretch to cover occlusions of this run.
+  const auto engine_for = [&](const field::Calibration& half) {
+    field::Calibration c = half;
+    c.em_figures = figures.em;
+    c.optical_figures = figures.optical;
+    return default_engine_options(scene, c, fusion::FusionMode::Fused);
+  };
+  const session::BoundCoverageReport coverage = session::measure_bound_coverage(
+      samples->optical, samples->em, samples->tools, pairs->pairs, pairs->t_s, options.calibrate, engine_for);
+  if (coverage.usable()) {
+    out.calibration.bound_coverage = coverage.coverage;
+    figures.notes.push_back(fmt::format("EM bound coverage: +{:.2f} mm covers {} held-out occlusions of the run ({} "
+                                        "EM poses that could be Ok, {:.2f} % beyond their bound without it)",
+                                        coverage.coverage.extra_mm, coverage.coverage.gaps, coverage.coverage.poses,
+                                        100.0 * coverage.coverage.share_beyond));
+  } else {
+    figures.notes.push_back(fmt::format("EM bound coverage: not measured ({})", coverage.why_not));
+  }
+  out.calibration.em_figures = std::move(figures.em);
+  out.calibration.optical_figures = std::move(figures.optical);
+  out.device_notes = std::move(figures.notes);
   out.calibration.em_device = sim_device(scene);
   out.calibration.optical_device = sim_device(scene);
   out.calibration.source = out.pairs_file;
+  for (const ToolDefinition& t : samples->tools) {
+    if (t.has_optical() && t.has_em()) out.calibration.tools.push_back(t.name);
+  }
   return out;
 }
 

@@ -9,6 +9,7 @@
 
 #include "hybridtrack/detection/detector_set.hpp"
 #include "hybridtrack/fusion/engine_defaults.hpp"
+#include "hybridtrack/simdevices/device_figures.hpp"
 #include "hybridtrack/simdevices/em_noise_model.hpp"
 
 namespace hybridtrack::simdevices {
@@ -61,13 +62,31 @@ Result<SimSession> make_sim_session(const sim::SimulatedWorld& world, std::span<
 
 fusion::EngineOptions default_engine_options(const sim::SimulatedWorld& world, const field::Calibration& calibration,
                                              fusion::FusionMode mode) {
-  // The policy real devices use (`fusion::default_engine_options`), with the scene's figures.
-  const sim::Scene& scene = world.scene();
-  fusion::EngineOptions o = fusion::default_engine_options(mode, noise_model_of(scene.em), calibration);
+  return default_engine_options(world.scene(), calibration, mode);
+}
+
+fusion::EngineOptions default_engine_options(const sim::Scene& scene, const field::Calibration& calibration,
+                                             fusion::FusionMode mode) {
+  // The policy real devices use (`fusion::default_engine_options`), with the figures the
+  // calibration measured; a calibration without them (a file made by `calibrate`) leaves
+  // the devices' stated figures.
+  const field::DeviceFigures* em = calibration.em_figures ? &*calibration.em_figures : nullptr;
+  const field::DeviceFigures* optical = calibration.optical_figures ? &*calibration.optical_figures : nullptr;
+  const detection::NoiseModel noise = em ? fusion::noise_model_of(em->em_jitter) : noise_model_of(scene.em);
+  fusion::EngineOptions o = fusion::default_engine_options(mode, noise, calibration);
   o.optical_device = scene.optical.device_id;
   o.em_device = scene.em.device_id;
-  o.optical_latency_s = scene.optical.latency_s;
-  o.em_latency_s = scene.em.latency_s;
+  const auto value_or = [](const field::DeviceFigures* f, double stated) {
+    return f != nullptr && std::isfinite(f->latency_s.value) ? f->latency_s.value : stated;
+  };
+  o.optical_latency_s = value_or(optical, stated_optical_latency_s(scene));
+  o.em_latency_s = value_or(em, scene.em.latency_s);
+  // Temporal calibration measures the EM latency against the optical one: an EM tracker
+  // faster than the stated optical latency shifts both (only their difference is known).
+  if (o.em_latency_s < 0.0) {
+    o.optical_latency_s -= o.em_latency_s;
+    o.em_latency_s = 0.0;
+  }
   return o;
 }
 

@@ -30,6 +30,9 @@ struct ToolPose {
   TrackingStatus status = TrackingStatus::Invalid;
   /// Bound on the error of the tool origin's position (mm); +inf when unknown.
   double error_bound_mm = std::numeric_limits<double>::infinity();
+  /// The systematic part of error_bound_mm (mm): what EM's calibration or held bias may
+  /// leave; 0 for a pose from the optics alone.
+  double error_bound_systematic_mm = 0.0;
   /// t_s minus the time of the measurement the pose comes from (s); +inf without one.
   double age_s = std::numeric_limits<double>::infinity();
   std::uint32_t flags = 0;  ///< `ToolPoseFlag` bits

@@ -86,6 +86,21 @@ struct DeviceFigures {
   EmJitterLaw em_jitter;  ///< EM only
 };
 
+/// What EM's bound missed in occlusions cut into the calibration's own run
+/// (`session::measure_bound_coverage`): the EM poses of each gap that could have been `Ok`,
+/// judged against the optical poses held back, under calibrations fitted to the other half
+/// of the run.
+struct BoundCoverage {
+  bool measured = false;  ///< false: not measured, no allowance
+  /// Added to EM's systematic bound (mm, >= 0): the largest excess of an error over its bound
+  /// in any held-out gap.
+  double extra_mm = 0.0;
+  std::size_t gaps = 0;   ///< held-out gaps judged
+  std::size_t poses = 0;  ///< EM poses in them that could have been Ok
+  /// The share of those poses beyond their bound without the allowance.
+  double share_beyond = 0.0;
+};
+
 /// Everything `hybridtrack calibrate` found, as stored in a calibration file.
 struct Calibration {
   std::string em_device = "unknown";       ///< which EM tracker this is for ("sim:paper-lab", a serial number)
@@ -105,6 +120,7 @@ struct Calibration {
   std::optional<DeviceFigures> optical_figures;
   /// The tools (names) whose samples made it; empty: not recorded.
   std::vector<std::string> tools;
+  BoundCoverage bound_coverage;  ///< not measured in files without it
 
   /// "nearest", "trilinear", "poly", "rbf", or "none" without a model.
   [[nodiscard]] std::string_view method() const { return model ? model->method() : std::string_view("none"); }

@@ -48,8 +48,9 @@ class DescribesParameters {
 
 /// The bounding box of `points_em` with a support mask of cubic cells of `cell_mm`
 /// (see `Volume`): a cell is supported when it or one of its 26 neighbours holds a point,
-/// so the model is trusted up to about one cell from its samples and not in the empty
-/// parts of the box. `cell_mm` <= 0 gives the bounding box alone. Masks are capped at
+/// or when it lies between such cells along all three axes (the hull's interior, however
+/// sparse the samples), so the model is trusted up to about one cell from its samples and
+/// not in the empty parts of the box. `cell_mm` <= 0 gives the bounding box alone. Masks are capped at
 /// 10^6 cells (the cell is enlarged to fit).
 [[nodiscard]] Volume supported_volume(const std::vector<Eigen::Vector3d>& points_em, double cell_mm);
 

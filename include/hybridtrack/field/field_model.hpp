@@ -29,8 +29,10 @@ namespace hybridtrack::field {
 /// models fitted to scattered samples, a support mask over it. With the mask the box is
 /// divided into cubic cells of `cell_mm` from `min_mm` (`cells` per axis, the last ones
 /// reaching past `max_mm`), and a point counts as inside only when its cell is supported,
-/// i.e. holds a calibration sample or touches a cell that does (see `supported_volume`):
-/// a bounding box alone would claim the empty corners of a free-hand sweep.
+/// i.e. holds a calibration sample, touches a cell that does, or lies between such cells
+/// along all three axes (see `supported_volume`): a bounding box alone would claim the empty
+/// corners of a free-hand sweep, and the sampled cells alone would leave holes between the
+/// samples of a sparse one.
 struct Volume {
   Eigen::Vector3d min_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d max_mm = Eigen::Vector3d::Zero();

@@ -82,6 +82,10 @@ struct FusionOptions {
   /// (mm): its systematic error may change between two optical frames (a distorter moves),
   /// so it only smooths the optical track instead of pulling it.
   double em_systematic_sigma_mm = 0.5;
+  /// Added to EM's systematic bound (held bias or calibration allowance) while the optics do
+  /// not see the tool (mm, >= 0): what the calibration measured its bound to miss in
+  /// held-out occlusions of its run (`field::BoundCoverage`).
+  double em_systematic_extra_mm = 0.0;
 };
 
 /// Checks every field (the message names it).

@@ -88,6 +88,10 @@ struct Scene {
   std::vector<DistorterSpec> distorters;
   std::vector<OccluderSpec> occluders;
   std::vector<SceneEvent> events;
+  /// When the user's calibration protocol ends (s from the start): what the person who ran
+  /// it knows, and the start-up calibration's run. Unset: up to the room's first change,
+  /// which only the simulator knows (scenes should state it).
+  std::optional<double> calibration_until_s;
 };
 
 }  // namespace hybridtrack::sim

@@ -16,6 +16,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "hybridtrack/core/error.hpp"
 #include "hybridtrack/field/calibrate.hpp"
@@ -30,7 +31,7 @@ inline constexpr double kMinCalibrationRunS = 1.0;
 
 /// Version of the cache layout and of what a key covers; part of every key, so raising it
 /// turns every older entry into a miss.
-inline constexpr int kCalibrationCacheVersion = 1;
+inline constexpr int kCalibrationCacheVersion = 6;  // 3: pairs and device figures from the devices' samples
 
 /// Settings of `calibrate_scenario`.
 struct ScenarioCalibrationOptions {
@@ -54,6 +55,9 @@ struct ScenarioCalibration {
   /// The run's pairs file the fit used (run_dir/pairs.csv or run_dir/freehand.csv). From the
   /// cache it names the run the entry was fitted to, which may no longer exist.
   std::string pairs_file;
+  /// How the device figures (calibration.em_figures, optical_figures) and the pairs were
+  /// found, one line each.
+  std::vector<std::string> device_notes;
   bool from_cache = false;  ///< read from the cache: nothing was simulated or fitted
   /// `cached_calibrate_scenario` only: why a fresh calibration could not be stored in the
   /// cache (the calibration itself is fine); empty when stored or read from the cache.

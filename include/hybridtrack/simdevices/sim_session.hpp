@@ -30,10 +30,14 @@ struct SimSession {
                                                   std::span<const std::string> track = {});
 
 /// hybridtrack's default engine settings (`fusion::default_engine_options`) for a world and a
-/// calibration, with the scene's own figures: its device ids and latencies (the simulator
-/// states them; a real device's come from its calibration file) and the noise model of its
-/// EM device (`noise_model_of`).
+/// calibration, configured as a real run is from its calibration file: the latencies and
+/// the EM jitter law the calibration measured (`measure_sim_device_figures`), the devices'
+/// stated figures where it holds none, and the scene's device ids (what the devices report).
 [[nodiscard]] fusion::EngineOptions default_engine_options(const sim::SimulatedWorld& world,
+                                                           const field::Calibration& calibration,
+                                                           fusion::FusionMode mode);
+/// The same for a scene (its devices' ids and stated figures).
+[[nodiscard]] fusion::EngineOptions default_engine_options(const sim::Scene& scene,
                                                            const field::Calibration& calibration,
                                                            fusion::FusionMode mode);
 
