@@ -25,6 +25,7 @@ struct GuaranteeArgs {
   std::vector<std::uint64_t> seeds{2, 3, 4};
   double duration_s = 0.0;
   double bound_margin_mm = 0.0;
+  std::size_t max_violations = 50;
   StartupCalibrationRequest calibration;
   std::string out;
   std::string poses_csv;
@@ -41,16 +42,34 @@ nlohmann::json figures_json(const experiments::PoseFigures& f) {
           {"ok_error_max_mm", finite_or_null(f.ok_error_max_mm)},
           {"ok_above_2mm", f.ok_above_claim},
           {"ok_above_bound", f.ok_above_bound},
-          {"ok_bound_mean_mm", finite_or_null(f.ok_bound_mean_mm)}};
+          {"ok_bound_mean_mm", finite_or_null(f.ok_bound_mean_mm)},
+          {"ok_excess_max_mm", finite_or_null(f.ok_excess_max_mm)}};
+}
+
+nlohmann::json violation_json(const experiments::Violation& v) {
+  return {{"mode", fusion::to_string(v.mode)},
+          {"seed", v.seed},
+          {"tool", v.tool},
+          {"t_s", v.t_s},
+          {"error_mm", finite_or_null(v.error_mm)},
+          {"bound_mm", finite_or_null(v.bound_mm)},
+          {"age_s", finite_or_null(v.age_s)},
+          {"source", hybridtrack::to_string(v.source)},
+          {"flags", v.flags},
+          {"beyond_claim", v.beyond_claim},
+          {"beyond_bound", v.beyond_bound},
+          {"reason", v.reason}};
 }
 
 nlohmann::json figures_json(const experiments::ModeFigures& m) {
   nlohmann::json j = figures_json(m.all);
   j["occluded"] = figures_json(m.occluded);
+  j["visible"] = figures_json(m.visible);
   nlohmann::json tools = nlohmann::json::object();
   for (const experiments::ToolFigures& t : m.tools) {
     nlohmann::json tj = figures_json(t.all);
     tj["occluded"] = figures_json(t.occluded);
+    tj["visible"] = figures_json(t.visible);
     tools[t.name] = tj;
   }
   j["tools"] = tools;
@@ -70,6 +89,10 @@ nlohmann::json figures_json(const experiments::ModeFigures& m) {
   j["latency_p50_us"] = finite_or_null(m.latency_p50_us);
   j["latency_p99_us"] = finite_or_null(m.latency_p99_us);
   j["latency_max_us"] = finite_or_null(m.latency_max_us);
+  j["violation_count"] = m.violation_count;
+  nlohmann::json list = nlohmann::json::array();
+  for (const experiments::Violation& v : m.violations) list.push_back(violation_json(v));
+  j["violations"] = list;
   return j;
 }
 
@@ -113,9 +136,14 @@ void print_report(const experiments::GuaranteeReport& r) {
   line("occluded: Ok error mean / mm", [](const auto& f) { return mm(f.occluded.ok_error_mean_mm); });
   line("occluded: Ok error max / mm", [](const auto& f) { return mm(f.occluded.ok_error_max_mm); });
   line("occluded: Ok poses > 2 mm", [](const auto& f) { return fmt::format("{}", f.occluded.ok_above_claim); });
+  line("visible: Ok share", [](const auto& f) { return pct(f.visible.ok_share); });
+  line("visible: Ok poses > 2 mm", [](const auto& f) { return fmt::format("{}", f.visible.ok_above_claim); });
+  line("visible: Ok poses above their bound", [](const auto& f) { return fmt::format("{}", f.visible.ok_above_bound); });
   if (!m.empty()) {
     for (std::size_t t = 0; t < m[0]->tools.size(); ++t) {
       line(fmt::format("{}: Ok share", m[0]->tools[t].name), [t](const auto& f) { return pct(f.tools[t].all.ok_share); });
+      line(fmt::format("{}: visible Ok share", m[0]->tools[t].name),
+           [t](const auto& f) { return pct(f.tools[t].visible.ok_share); });
       line(fmt::format("{}: occluded Ok share", m[0]->tools[t].name),
            [t](const auto& f) { return pct(f.tools[t].occluded.ok_share); });
     }
@@ -123,6 +151,18 @@ void print_report(const experiments::GuaranteeReport& r) {
   line("cost per sample / ns", [](const auto& f) { return fmt::format("{:.0f}", f.cost_per_sample_ns); });
   line("latency p50 / us", [](const auto& f) { return fmt::format("{:.2f}", f.latency_p50_us); });
   line("latency p99 / us", [](const auto& f) { return fmt::format("{:.2f}", f.latency_p99_us); });
+  // The worst violations of each mode (the JSON has up to --max-violations).
+  constexpr std::size_t kListed = 10;
+  for (const experiments::ModeFigures& f : r.modes) {
+    if (f.violations.empty()) continue;
+    fmt::print("  {}: {} Ok poses beyond {:g} mm or their bound; the worst {}:\n", fusion::to_string(f.mode),
+               f.violation_count, r.claim_mm, std::min(kListed, f.violations.size()));
+    for (std::size_t i = 0; i < f.violations.size() && i < kListed; ++i) {
+      const experiments::Violation& v = f.violations[i];
+      fmt::print("    seed {} {:<10} t {:9.3f} s  error {:7.3f} mm  bound {} mm  {:<8} {}\n", v.seed, v.tool, v.t_s,
+                 v.error_mm, mm(v.bound_mm), hybridtrack::to_string(v.source), v.reason);
+    }
+  }
 }
 
 int run_guarantee(const GuaranteeArgs& a) {
@@ -146,6 +186,7 @@ int run_guarantee(const GuaranteeArgs& a) {
   options.seeds = a.seeds;
   options.duration_s = a.duration_s;
   options.bound_margin_mm = a.bound_margin_mm;
+  options.max_violations = a.max_violations;
   std::FILE* poses = nullptr;
   if (!a.poses_csv.empty()) {
     poses = std::fopen(a.poses_csv.c_str(), "w");
@@ -224,6 +265,9 @@ void add_bench_command(CLI::App& app, int& exit_code) {
   g->add_option("--poses-csv", args->poses_csv,
                 "Write every served pose with its true error as CSV (large: about 100 bytes per pose)");
   g->add_flag("--quiet", args->quiet, "No progress on stderr");
+  g->add_option("--max-violations", args->max_violations,
+                "Violations (Ok poses beyond 2 mm or their bound) listed per mode, the worst first; counts stay exact")
+      ->capture_default_str();
   g->callback([args, &exit_code] { exit_code = run_guarantee(*args); });
 }
 

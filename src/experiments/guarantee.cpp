@@ -20,6 +20,7 @@ namespace {
 struct Accumulator {
   std::uint64_t served = 0, ok = 0, above_claim = 0, above_bound = 0;
   double bound_sum = 0.0;
+  double excess_max = -std::numeric_limits<double>::infinity();
   std::vector<double> errors;  ///< of the Ok poses (mm)
 
   void add(const fusion::ToolPose& p, double error_mm, double claim_mm, double margin_mm) {
@@ -28,6 +29,7 @@ struct Accumulator {
     ++ok;
     errors.push_back(error_mm);
     bound_sum += p.error_bound_mm;
+    excess_max = std::max(excess_max, error_mm - p.error_bound_mm);
     if (error_mm > claim_mm) ++above_claim;
     if (error_mm > p.error_bound_mm + margin_mm) ++above_bound;
   }
@@ -41,6 +43,7 @@ struct Accumulator {
     f.ok_above_bound = above_bound;
     if (errors.empty()) {
       f.ok_error_mean_mm = f.ok_error_p95_mm = f.ok_error_p99_mm = f.ok_error_max_mm = f.ok_bound_mean_mm = kNaN;
+      f.ok_excess_max_mm = kNaN;
       return f;
     }
     const Summary s = summarize(errors);
@@ -49,13 +52,54 @@ struct Accumulator {
     f.ok_error_p95_mm = percentile(errors, 95.0);
     f.ok_error_p99_mm = percentile(errors, 99.0);
     f.ok_bound_mean_mm = bound_sum / static_cast<double>(ok);
+    f.ok_excess_max_mm = excess_max;
     return f;
   }
 };
 
+/// Worse first: larger error, then earlier seed, time, tool.
+bool worse(const Violation& a, const Violation& b) {
+  if (a.error_mm != b.error_mm) return a.error_mm > b.error_mm;
+  if (a.seed != b.seed) return a.seed < b.seed;
+  if (a.t_s != b.t_s) return a.t_s < b.t_s;
+  return a.tool < b.tool;
+}
+
+/// The worst `capacity` violations of a mode, as a heap whose front is the least bad kept.
+/// Storage is reserved once; a kept entry is overwritten in place.
+class ViolationList {
+ public:
+  explicit ViolationList(std::size_t capacity) : capacity_(capacity) { kept_.reserve(capacity); }
+
+  /// Whether a violation of this error (mm) would be kept (cheap; call before filling one in).
+  [[nodiscard]] bool wants(double error_mm) const {
+    return kept_.size() < capacity_ || (capacity_ > 0 && error_mm > kept_.front().error_mm);
+  }
+  /// The slot to fill in for a violation `wants` accepted; then call `commit`.
+  Violation& slot() {
+    if (kept_.size() < capacity_) return kept_.emplace_back();
+    std::pop_heap(kept_.begin(), kept_.end(), worse);
+    return kept_.back();
+  }
+  void commit() { std::push_heap(kept_.begin(), kept_.end(), worse); }
+
+  /// The kept violations, worst first.
+  [[nodiscard]] std::vector<Violation> sorted() && {
+    std::sort(kept_.begin(), kept_.end(), worse);
+    return std::move(kept_);
+  }
+
+ private:
+  std::size_t capacity_;
+  std::vector<Violation> kept_;
+};
+
 struct ModeRun {
-  Accumulator all, occluded;
-  std::vector<Accumulator> tools, tools_occluded;
+  explicit ModeRun(std::size_t max_violations) : violations(max_violations) {}
+  Accumulator all, occluded, visible;
+  std::vector<Accumulator> tools, tools_occluded, tools_visible;
+  std::uint64_t violation_count = 0;
+  ViolationList violations;
   std::array<std::uint64_t, 4> by_source{};
   std::array<std::uint64_t, 8> by_status{};
   std::uint64_t samples = 0, drift = 0;
@@ -64,6 +108,14 @@ struct ModeRun {
 };
 
 }  // namespace
+
+std::string violation_reason(bool beyond_claim, bool beyond_bound, double claim_mm, bool occluded, double age_s) {
+  std::string out = beyond_claim && beyond_bound ? fmt::format("beyond {:g} mm and its bound", claim_mm)
+                    : beyond_claim               ? fmt::format("beyond {:g} mm", claim_mm)
+                                                 : std::string("beyond its bound");
+  if (occluded) out += fmt::format("; occluded, age {:.2f} s", age_s);
+  return out;
+}
 
 Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Calibration& calibration,
                                       const GuaranteeOptions& options) {
@@ -79,7 +131,9 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
   report.claim_mm = options.claim_mm;
   report.bound_margin_mm = options.bound_margin_mm;
 
-  std::vector<ModeRun> runs(options.modes.size());
+  std::vector<ModeRun> runs;
+  runs.reserve(options.modes.size());
+  for (std::size_t m = 0; m < options.modes.size(); ++m) runs.emplace_back(options.max_violations);
   std::vector<std::string> tool_names;
   const std::size_t total_runs = options.seeds.size() * options.modes.size();
   std::size_t run_number = 0;
@@ -96,6 +150,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
       for (ModeRun& r : runs) {
         r.tools.resize(tool_names.size());
         r.tools_occluded.resize(tool_names.size());
+        r.tools_visible.resize(tool_names.size());
       }
     }
     // The devices' output once; every mode sees the same samples.
@@ -147,6 +202,32 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
           if (occluded) {
             run.occluded.add(p, error, options.claim_mm, options.bound_margin_mm);
             run.tools_occluded[k].add(p, error, options.claim_mm, options.bound_margin_mm);
+          } else {
+            run.visible.add(p, error, options.claim_mm, options.bound_margin_mm);
+            run.tools_visible[k].add(p, error, options.claim_mm, options.bound_margin_mm);
+          }
+          if (p.status == TrackingStatus::Ok) {
+            const bool beyond_claim = error > options.claim_mm;
+            const bool beyond_bound = error > p.error_bound_mm + options.bound_margin_mm;
+            if (beyond_claim || beyond_bound) {
+              ++run.violation_count;
+              if (run.violations.wants(error)) {
+                Violation& v = run.violations.slot();
+                v.mode = mode;
+                v.seed = seed;
+                v.tool = tool_names[k];
+                v.t_s = p.t_s;
+                v.error_mm = error;
+                v.bound_mm = p.error_bound_mm;
+                v.age_s = p.age_s;
+                v.source = p.source;
+                v.flags = p.flags;
+                v.beyond_claim = beyond_claim;
+                v.beyond_bound = beyond_bound;
+                v.reason = violation_reason(beyond_claim, beyond_bound, options.claim_mm, occluded, p.age_s);
+                run.violations.commit();
+              }
+            }
           }
           ++run.by_source[static_cast<std::size_t>(p.source)];
           ++run.by_status[std::min<std::size_t>(static_cast<std::size_t>(p.status), 7)];
@@ -158,14 +239,18 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
   }
 
   for (std::size_t m = 0; m < options.modes.size(); ++m) {
-    const ModeRun& run = runs[m];
+    ModeRun& run = runs[m];
     ModeFigures f;
     f.mode = options.modes[m];
     f.all = run.all.figures();
     f.occluded = run.occluded.figures();
+    f.visible = run.visible.figures();
     for (std::size_t k = 0; k < tool_names.size(); ++k) {
-      f.tools.push_back(ToolFigures{tool_names[k], run.tools[k].figures(), run.tools_occluded[k].figures()});
+      f.tools.push_back(ToolFigures{tool_names[k], run.tools[k].figures(), run.tools_occluded[k].figures(),
+                                    run.tools_visible[k].figures()});
     }
+    f.violation_count = run.violation_count;
+    f.violations = std::move(run.violations).sorted();
     f.by_source = run.by_source;
     f.by_status = run.by_status;
     f.samples = run.samples;

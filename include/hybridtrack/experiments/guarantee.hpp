@@ -9,6 +9,7 @@
 /// time once the latencies are removed); the error is the distance of the tool origin (mm).
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -29,6 +30,8 @@ struct GuaranteeOptions {
   double duration_s = 0.0;      ///< > 0: run this long instead of the whole scene (s)
   double claim_mm = 2.0;        ///< the paper's claim: an Ok pose above this counts against it (mm)
   double bound_margin_mm = 0.0; ///< an Ok pose with error > bound + margin breaks its bound (mm)
+  /// Violations listed per mode (the worst by true error); the counts stay exact beyond it.
+  std::size_t max_violations = 50;
   /// Changes the engine options of a mode before the run (tests, ablations); may be empty.
   std::function<void(fusion::FusionMode, fusion::EngineOptions&)> tweak;
   /// Fault injection (tests): called with a copy of every sample before it is pushed, with the
@@ -52,20 +55,47 @@ struct PoseFigures {
   std::uint64_t ok_above_claim = 0; ///< Ok poses with true error > claim_mm
   std::uint64_t ok_above_bound = 0; ///< Ok poses with true error > error_bound_mm + margin
   double ok_bound_mean_mm = 0.0;    ///< mean error bound of the Ok poses
+  /// Largest true error minus error bound over the Ok poses (mm): > margin breaks the bound,
+  /// negative when every Ok pose is within it; NaN with no Ok pose.
+  double ok_excess_max_mm = 0.0;
 };
+
+/// An Ok pose whose true error exceeds the claim or its own bound (+ margin).
+struct Violation {
+  fusion::FusionMode mode = fusion::FusionMode::Fused;
+  std::uint64_t seed = 0;  ///< noise seed of the run
+  std::string tool;        ///< the tool's name
+  double t_s = 0.0;        ///< the pose's time (s)
+  double error_mm = 0.0;   ///< true error of the tool origin (mm)
+  double bound_mm = 0.0;   ///< the pose's own `error_bound_mm` (mm)
+  double age_s = 0.0;      ///< the pose's `age_s` (s)
+  Source source = Source::None;
+  std::uint32_t flags = 0;     ///< `ToolPoseFlag` bits
+  bool beyond_claim = false;   ///< error > claim_mm
+  bool beyond_bound = false;   ///< error > bound + bound_margin_mm
+  /// "beyond 2 mm", "beyond its bound" or "beyond 2 mm and its bound", then
+  /// "; occluded, age 0.84 s" when the optics had no current pose of the tool.
+  std::string reason;
+};
+
+/// The reason text of a violation (see `Violation::reason`).
+[[nodiscard]] std::string violation_reason(bool beyond_claim, bool beyond_bound, double claim_mm, bool occluded,
+                                           double age_s);
 
 /// One tool's share of Ok poses.
 struct ToolFigures {
   std::string name;
   PoseFigures all;
   PoseFigures occluded;  ///< poses served while the optics had no current pose of the tool
+  PoseFigures visible;   ///< the others: poses whose flags lack `fusion::kFlagOccluded`
 };
 
 /// One mode over all seeds.
 struct ModeFigures {
   fusion::FusionMode mode = fusion::FusionMode::Fused;
   PoseFigures all;
-  PoseFigures occluded;
+  PoseFigures occluded;  ///< poses flagged `fusion::kFlagOccluded`
+  PoseFigures visible;   ///< poses not flagged `fusion::kFlagOccluded`
   std::vector<ToolFigures> tools;
   /// Served poses by source (none, optical, em, fused) and by status (`TrackingStatus` order).
   std::array<std::uint64_t, 4> by_source{};
@@ -76,6 +106,11 @@ struct ModeFigures {
   double latency_p99_us = 0.0;
   double latency_max_us = 0.0;
   std::uint64_t registration_drift = 0;  ///< served poses flagged with a registration drift
+  /// Ok poses beyond the claim or their bound (+ margin), or both: exact.
+  std::uint64_t violation_count = 0;
+  /// The worst `GuaranteeOptions::max_violations` of them by true error, worst first (ties:
+  /// earlier seed, time, tool first).
+  std::vector<Violation> violations;
 };
 
 /// What `run_guarantee` measured.
