@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include <atomic>
+
 #include "hybridtrack/field/calibration_file.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
 #include "hybridtrack/simdevices/scenario_calibration.hpp"
@@ -24,9 +26,11 @@ Result<StartupCalibration> startup_calibration(const sim::Scene& scene, const St
   auto identity = sim::scenario_identity(request.scenario);
   if (!identity) return std::unexpected(identity.error());
   const std::string scene_text = std::move(*identity);
-  // The calibration run's files are only needed for the fit.
+  // The calibration run's files are only needed for the fit. One folder per call: worlds
+  // are calibrated on several threads at once (`bench guarantee --worlds`).
+  static std::atomic<unsigned> calls{0};
   options.run_dir = std::filesystem::temp_directory_path() /
-                    fmt::format("hybridtrack-calibration-run-{}", static_cast<long>(::getpid()));
+                    fmt::format("hybridtrack-calibration-run-{}-{}", static_cast<long>(::getpid()), calls.fetch_add(1));
   if (request.cache_dir == "none") {
     auto fitted = simdevices::calibrate_scenario(scene, options);
     std::error_code ec;

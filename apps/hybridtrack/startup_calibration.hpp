@@ -29,6 +29,8 @@ struct StartupCalibration {
 };
 
 /// Loads or fits the calibration for `scene` (its own seed). The message names what failed.
+/// Safe to call from several threads at once for different scenes: each call runs its
+/// calibration in a folder of its own, and cache entries are written atomically.
 [[nodiscard]] Result<StartupCalibration> startup_calibration(const sim::Scene& scene,
                                                              const StartupCalibrationRequest& request);
 
