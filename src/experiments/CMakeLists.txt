@@ -3,6 +3,7 @@ hybridtrack_module(experiments
     detection_experiment.cpp
     detection_metrics.cpp
     guarantee.cpp
+    world_guarantee.cpp
   PUBLIC_DEPS
     hybridtrack::core
     hybridtrack::detection
@@ -11,4 +12,5 @@ hybridtrack_module(experiments
     hybridtrack::sim
   PRIVATE_DEPS
     hybridtrack::simdevices
-    fmt::fmt)
+    fmt::fmt
+    nlohmann_json::nlohmann_json)
