@@ -76,7 +76,9 @@ target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOU
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
           integration/run_cli_test.cpp integration/serve_cli_test.cpp integration/decode_cli_test.cpp
-  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink nlohmann_json::nlohmann_json fmt::fmt)
+          integration/worlds_cli_test.cpp
+  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink hybridtrack::experiments nlohmann_json::nlohmann_json
+       fmt::fmt)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>"
                                             HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test hybridtrack)

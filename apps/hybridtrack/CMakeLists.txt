@@ -1,5 +1,6 @@
 add_executable(hybridtrack
   cmd_align_clocks.cpp
+  bench_worlds.cpp
   cmd_bench.cpp
   cmd_calibrate.cpp
   cmd_calibrate_session.cpp

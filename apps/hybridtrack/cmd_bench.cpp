@@ -1,7 +1,9 @@
 // `hybridtrack bench guarantee`: the measured guarantee of the hybrid tracker. The scenario
 // (default or-case) is calibrated as `run` does it, then run for several noise seeds through
 // the fusion engine in both modes (the paper's arbitration and the fused filter), and every
-// served pose is compared with the simulator's truth (experiments/guarantee.hpp).
+// served pose is compared with the simulator's truth (experiments/guarantee.hpp). With
+// `--worlds A-B` it runs generated rooms instead (bench_worlds.cpp), and `guarantee-merge`
+// joins the reports of shards of such a run.
 #include <fmt/core.h>
 
 #include <array>
@@ -11,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_worlds.hpp"
 #include "commands.hpp"
 #include "hybridtrack/experiments/guarantee.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
@@ -30,6 +33,10 @@ struct GuaranteeArgs {
   std::string out;
   std::string poses_csv;
   bool quiet = false;
+  // --worlds mode
+  std::string worlds;
+  std::string shard;
+  std::size_t jobs = 0;
 };
 
 nlohmann::json figures_json(const experiments::PoseFigures& f) {
@@ -268,7 +275,41 @@ void add_bench_command(CLI::App& app, int& exit_code) {
   g->add_option("--max-violations", args->max_violations,
                 "Violations (Ok poses beyond 2 mm or their bound) listed per mode, the worst first; counts stay exact")
       ->capture_default_str();
-  g->callback([args, &exit_code] { exit_code = run_guarantee(*args); });
+  CLI::Option* worlds =
+      g->add_option("--worlds", args->worlds,
+                    "Run the generated worlds A-B (seeds: train 1-999, test 1000-1999), each calibrated at start-up "
+                    "and run once with noise seed world + 1");
+  worlds->excludes(g->get_option("--scenario"))->excludes(g->get_option("--seeds"))->excludes(
+      g->get_option("--poses-csv"));
+  g->add_option("--shard", args->shard, "With --worlds: run only shard i of N (1-based; for job arrays)")
+      ->needs(worlds);
+  g->add_option("--jobs", args->jobs, "With --worlds: worlds run at once (default: one per core)")->needs(worlds);
+  g->callback([args, &exit_code] {
+    if (args->worlds.empty()) {
+      exit_code = run_guarantee(*args);
+      return;
+    }
+    WorldsArgs w;
+    w.worlds = args->worlds;
+    w.shard = args->shard;
+    w.duration_s = args->duration_s;
+    w.bound_margin_mm = args->bound_margin_mm;
+    w.max_violations = args->max_violations;
+    w.jobs = args->jobs;
+    w.calibration = args->calibration;
+    w.out = args->out;
+    w.quiet = args->quiet;
+    exit_code = run_worlds_guarantee(w);
+  });
+
+  auto merge = std::make_shared<MergeArgs>();
+  CLI::App* m = bench->add_subcommand(
+      "guarantee-merge", "Merge the --out reports of shards of a `guarantee --worlds` run and print the whole run's table");
+  m->add_option("reports", merge->files, "Shard reports (JSON written by bench guarantee --worlds --out)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  m->add_option("--out", merge->out, "Write the merged report as JSON");
+  m->callback([merge, &exit_code] { exit_code = run_guarantee_merge(*merge); });
 }
 
 }  // namespace hybridtrack::app
