@@ -57,11 +57,18 @@ struct Accumulator {
   }
 };
 
+/// A violation as the per-sample loop records it: its tool by index, no name and no reason
+/// (those are added once, at the end), so recording one allocates nothing.
+struct Candidate {
+  Violation v;
+  std::size_t tool = 0;
+};
+
 /// Worse first: larger error, then earlier seed, time, tool.
-bool worse(const Violation& a, const Violation& b) {
-  if (a.error_mm != b.error_mm) return a.error_mm > b.error_mm;
-  if (a.seed != b.seed) return a.seed < b.seed;
-  if (a.t_s != b.t_s) return a.t_s < b.t_s;
+bool worse(const Candidate& a, const Candidate& b) {
+  if (a.v.error_mm != b.v.error_mm) return a.v.error_mm > b.v.error_mm;
+  if (a.v.seed != b.v.seed) return a.v.seed < b.v.seed;
+  if (a.v.t_s != b.v.t_s) return a.v.t_s < b.v.t_s;
   return a.tool < b.tool;
 }
 
@@ -73,25 +80,33 @@ class ViolationList {
 
   /// Whether a violation of this error (mm) would be kept (cheap; call before filling one in).
   [[nodiscard]] bool wants(double error_mm) const {
-    return kept_.size() < capacity_ || (capacity_ > 0 && error_mm > kept_.front().error_mm);
+    return kept_.size() < capacity_ || (capacity_ > 0 && error_mm > kept_.front().v.error_mm);
   }
   /// The slot to fill in for a violation `wants` accepted; then call `commit`.
-  Violation& slot() {
+  Candidate& slot() {
     if (kept_.size() < capacity_) return kept_.emplace_back();
     std::pop_heap(kept_.begin(), kept_.end(), worse);
     return kept_.back();
   }
   void commit() { std::push_heap(kept_.begin(), kept_.end(), worse); }
 
-  /// The kept violations, worst first.
-  [[nodiscard]] std::vector<Violation> sorted() && {
+  /// The kept violations, worst first, with their tool names and reasons.
+  [[nodiscard]] std::vector<Violation> finish(const std::vector<std::string>& tool_names, double claim_mm) && {
     std::sort(kept_.begin(), kept_.end(), worse);
-    return std::move(kept_);
+    std::vector<Violation> out;
+    out.reserve(kept_.size());
+    for (Candidate& c : kept_) {
+      Violation& v = out.emplace_back(std::move(c.v));
+      v.tool = tool_names[c.tool];
+      v.reason =
+          violation_reason(v.beyond_claim, v.beyond_bound, claim_mm, (v.flags & fusion::kFlagOccluded) != 0, v.age_s);
+    }
+    return out;
   }
 
  private:
   std::size_t capacity_;
-  std::vector<Violation> kept_;
+  std::vector<Candidate> kept_;
 };
 
 struct ModeRun {
@@ -212,10 +227,11 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
             if (beyond_claim || beyond_bound) {
               ++run.violation_count;
               if (run.violations.wants(error)) {
-                Violation& v = run.violations.slot();
+                Candidate& c = run.violations.slot();
+                c.tool = k;
+                Violation& v = c.v;
                 v.mode = mode;
                 v.seed = seed;
-                v.tool = tool_names[k];
                 v.t_s = p.t_s;
                 v.error_mm = error;
                 v.bound_mm = p.error_bound_mm;
@@ -224,7 +240,6 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
                 v.flags = p.flags;
                 v.beyond_claim = beyond_claim;
                 v.beyond_bound = beyond_bound;
-                v.reason = violation_reason(beyond_claim, beyond_bound, options.claim_mm, occluded, p.age_s);
                 run.violations.commit();
               }
             }
@@ -250,7 +265,7 @@ Result<GuaranteeReport> run_guarantee(const sim::Scene& scene, const field::Cali
                                     run.tools_visible[k].figures()});
     }
     f.violation_count = run.violation_count;
-    f.violations = std::move(run.violations).sorted();
+    f.violations = std::move(run.violations).finish(tool_names, options.claim_mm);
     f.by_source = run.by_source;
     f.by_status = run.by_status;
     f.samples = run.samples;

@@ -109,7 +109,7 @@ struct ModeFigures {
   /// Ok poses beyond the claim or their bound (+ margin), or both: exact.
   std::uint64_t violation_count = 0;
   /// The worst `GuaranteeOptions::max_violations` of them by true error, worst first (ties:
-  /// earlier seed, time, tool first).
+  /// earlier seed, time, then the tool in session order).
   std::vector<Violation> violations;
 };
 
