@@ -880,7 +880,16 @@ std::string format_worlds_report(const WorldsReport& report, std::size_t listed)
          [](const ModeTotals& t) { return t.worlds_within_bound_limit; });
   target(fmt::format("{} visible Ok share >= {:g} %", kTargetTool, 100.0 * kTargetVisibleOkShare),
          [](const ModeTotals& t) { return t.worlds_target_tool_visible; });
-  return out;
+  // No padding at the ends of lines.
+  std::string trimmed;
+  trimmed.reserve(out.size());
+  for (const char c : out) {
+    if (c == '\n') {
+      while (!trimmed.empty() && trimmed.back() == ' ') trimmed.pop_back();
+    }
+    trimmed.push_back(c);
+  }
+  return trimmed;
 }
 
 }  // namespace hybridtrack::experiments
