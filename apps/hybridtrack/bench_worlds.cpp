@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <thread>
@@ -17,7 +18,7 @@ namespace {
 
 /// "1:05" or "1:02:05".
 std::string clock_text(double s) {
-  const auto total = static_cast<long>(s + 0.5);
+  const long total = std::lround(s);
   const long h = total / 3600, m = (total / 60) % 60, sec = total % 60;
   return h > 0 ? fmt::format("{}:{:02}:{:02}", h, m, sec) : fmt::format("{}:{:02}", m, sec);
 }

@@ -336,6 +336,14 @@ double share_above_bound(const PoseFigures& f) {
   return f.ok > 0 ? static_cast<double>(f.ok_above_bound) / static_cast<double>(f.ok) : kNaN;
 }
 
+/// The seeds of a report's worlds, in its order.
+std::vector<std::uint64_t> world_seeds(const WorldsReport& report) {
+  std::vector<std::uint64_t> seeds;
+  seeds.reserve(report.worlds.size());
+  for (const WorldEntry& w : report.worlds) seeds.push_back(w.world);
+  return seeds;
+}
+
 /// "1000-1003" for consecutive seeds, else "1000, 1002, 1005" (shortened past a few).
 std::string seeds_text(const std::vector<std::uint64_t>& seeds) {
   if (seeds.empty()) return "none";
@@ -626,8 +634,7 @@ std::string worlds_report_json(const WorldsReport& report) {
   Json j;
   j["format"] = kFormat;
   j["version"] = kFormatVersion;
-  std::vector<std::uint64_t> seeds;
-  for (const WorldEntry& w : report.worlds) seeds.push_back(w.world);
+  const std::vector<std::uint64_t> seeds = world_seeds(report);
   Json settings;
   settings["range"] = s.range;
   settings["shard"] = s.shard;
@@ -751,8 +758,7 @@ Result<WorldsReport> parse_worlds_report_json(std::string_view text, std::string
 std::string format_worlds_report(const WorldsReport& report, std::size_t listed) {
   const WorldsSettings& s = report.settings;
   const WorldsTotals totals = compute_totals(report);
-  std::vector<std::uint64_t> seeds;
-  for (const WorldEntry& w : report.worlds) seeds.push_back(w.world);
+  const std::vector<std::uint64_t> seeds = world_seeds(report);
   const std::string splits = splits_label(world_splits(seeds));
   std::string out;
   out += fmt::format(
