@@ -77,7 +77,9 @@ target_compile_definitions(io_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOU
 hybridtrack_test(cli_test
   SOURCES integration/cli_test.cpp integration/calibration_cli_test.cpp integration/detect_cli_test.cpp
           integration/run_cli_test.cpp integration/serve_cli_test.cpp integration/decode_cli_test.cpp
-  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink nlohmann_json::nlohmann_json fmt::fmt)
+          integration/worlds_cli_test.cpp
+  DEPS hybridtrack::io hybridtrack::igtl hybridtrack::openigtlink hybridtrack::experiments nlohmann_json::nlohmann_json
+       fmt::fmt)
 target_compile_definitions(cli_test PRIVATE HYBRIDTRACK_EXE="$<TARGET_FILE:hybridtrack>"
                                             HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test hybridtrack)
@@ -150,7 +152,7 @@ add_dependencies(experiment_test hybridtrack)
 
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
-          experiments/guarantee_test.cpp experiments/safety_invariant_test.cpp
+          experiments/guarantee_test.cpp experiments/safety_invariant_test.cpp experiments/world_guarantee_test.cpp
   DEPS hybridtrack::experiments hybridtrack::simdevices hybridtrack::sim)
 
 hybridtrack_test(simdevices_test

@@ -1,7 +1,9 @@
 // `hybridtrack bench guarantee`: the measured guarantee of the hybrid tracker. The scenario
 // (default or-case) is calibrated as `run` does it, then run for several noise seeds through
 // the fusion engine in both modes (the paper's arbitration and the fused filter), and every
-// served pose is compared with the simulator's truth (experiments/guarantee.hpp).
+// served pose is compared with the simulator's truth (experiments/guarantee.hpp). With
+// `--worlds A-B` it runs generated rooms instead (bench_worlds.cpp), and `guarantee-merge`
+// joins the reports of shards of such a run.
 #include <fmt/core.h>
 
 #include <array>
@@ -11,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_worlds.hpp"
 #include "commands.hpp"
 #include "hybridtrack/experiments/guarantee.hpp"
 #include "hybridtrack/sim/scenarios.hpp"
@@ -25,10 +28,15 @@ struct GuaranteeArgs {
   std::vector<std::uint64_t> seeds{2, 3, 4};
   double duration_s = 0.0;
   double bound_margin_mm = 0.0;
+  std::size_t max_violations = 50;
   StartupCalibrationRequest calibration;
   std::string out;
   std::string poses_csv;
   bool quiet = false;
+  // --worlds mode
+  std::string worlds;
+  std::string shard;
+  std::size_t jobs = 0;
 };
 
 nlohmann::json figures_json(const experiments::PoseFigures& f) {
@@ -41,16 +49,34 @@ nlohmann::json figures_json(const experiments::PoseFigures& f) {
           {"ok_error_max_mm", finite_or_null(f.ok_error_max_mm)},
           {"ok_above_2mm", f.ok_above_claim},
           {"ok_above_bound", f.ok_above_bound},
-          {"ok_bound_mean_mm", finite_or_null(f.ok_bound_mean_mm)}};
+          {"ok_bound_mean_mm", finite_or_null(f.ok_bound_mean_mm)},
+          {"ok_excess_max_mm", finite_or_null(f.ok_excess_max_mm)}};
+}
+
+nlohmann::json violation_json(const experiments::Violation& v) {
+  return {{"mode", fusion::to_string(v.mode)},
+          {"seed", v.seed},
+          {"tool", v.tool},
+          {"t_s", v.t_s},
+          {"error_mm", finite_or_null(v.error_mm)},
+          {"bound_mm", finite_or_null(v.bound_mm)},
+          {"age_s", finite_or_null(v.age_s)},
+          {"source", hybridtrack::to_string(v.source)},
+          {"flags", v.flags},
+          {"beyond_claim", v.beyond_claim},
+          {"beyond_bound", v.beyond_bound},
+          {"reason", v.reason}};
 }
 
 nlohmann::json figures_json(const experiments::ModeFigures& m) {
   nlohmann::json j = figures_json(m.all);
   j["occluded"] = figures_json(m.occluded);
+  j["visible"] = figures_json(m.visible);
   nlohmann::json tools = nlohmann::json::object();
   for (const experiments::ToolFigures& t : m.tools) {
     nlohmann::json tj = figures_json(t.all);
     tj["occluded"] = figures_json(t.occluded);
+    tj["visible"] = figures_json(t.visible);
     tools[t.name] = tj;
   }
   j["tools"] = tools;
@@ -70,6 +96,10 @@ nlohmann::json figures_json(const experiments::ModeFigures& m) {
   j["latency_p50_us"] = finite_or_null(m.latency_p50_us);
   j["latency_p99_us"] = finite_or_null(m.latency_p99_us);
   j["latency_max_us"] = finite_or_null(m.latency_max_us);
+  j["violation_count"] = m.violation_count;
+  nlohmann::json list = nlohmann::json::array();
+  for (const experiments::Violation& v : m.violations) list.push_back(violation_json(v));
+  j["violations"] = list;
   return j;
 }
 
@@ -113,9 +143,14 @@ void print_report(const experiments::GuaranteeReport& r) {
   line("occluded: Ok error mean / mm", [](const auto& f) { return mm(f.occluded.ok_error_mean_mm); });
   line("occluded: Ok error max / mm", [](const auto& f) { return mm(f.occluded.ok_error_max_mm); });
   line("occluded: Ok poses > 2 mm", [](const auto& f) { return fmt::format("{}", f.occluded.ok_above_claim); });
+  line("visible: Ok share", [](const auto& f) { return pct(f.visible.ok_share); });
+  line("visible: Ok poses > 2 mm", [](const auto& f) { return fmt::format("{}", f.visible.ok_above_claim); });
+  line("visible: Ok poses above their bound", [](const auto& f) { return fmt::format("{}", f.visible.ok_above_bound); });
   if (!m.empty()) {
     for (std::size_t t = 0; t < m[0]->tools.size(); ++t) {
       line(fmt::format("{}: Ok share", m[0]->tools[t].name), [t](const auto& f) { return pct(f.tools[t].all.ok_share); });
+      line(fmt::format("{}: visible Ok share", m[0]->tools[t].name),
+           [t](const auto& f) { return pct(f.tools[t].visible.ok_share); });
       line(fmt::format("{}: occluded Ok share", m[0]->tools[t].name),
            [t](const auto& f) { return pct(f.tools[t].occluded.ok_share); });
     }
@@ -123,6 +158,18 @@ void print_report(const experiments::GuaranteeReport& r) {
   line("cost per sample / ns", [](const auto& f) { return fmt::format("{:.0f}", f.cost_per_sample_ns); });
   line("latency p50 / us", [](const auto& f) { return fmt::format("{:.2f}", f.latency_p50_us); });
   line("latency p99 / us", [](const auto& f) { return fmt::format("{:.2f}", f.latency_p99_us); });
+  // The worst violations of each mode (the JSON has up to --max-violations).
+  constexpr std::size_t kListed = 10;
+  for (const experiments::ModeFigures& f : r.modes) {
+    if (f.violations.empty()) continue;
+    fmt::print("  {}: {} Ok poses beyond {:g} mm or their bound; the worst {}:\n", fusion::to_string(f.mode),
+               f.violation_count, r.claim_mm, std::min(kListed, f.violations.size()));
+    for (std::size_t i = 0; i < f.violations.size() && i < kListed; ++i) {
+      const experiments::Violation& v = f.violations[i];
+      fmt::print("    seed {} {:<10} t {:9.3f} s  error {:7.3f} mm  bound {} mm  {:<8} {}\n", v.seed, v.tool, v.t_s,
+                 v.error_mm, mm(v.bound_mm), hybridtrack::to_string(v.source), v.reason);
+    }
+  }
 }
 
 int run_guarantee(const GuaranteeArgs& a) {
@@ -149,6 +196,7 @@ int run_guarantee(const GuaranteeArgs& a) {
   options.seeds = a.seeds;
   options.duration_s = a.duration_s;
   options.bound_margin_mm = a.bound_margin_mm;
+  options.max_violations = a.max_violations;
   std::FILE* poses = nullptr;
   if (!a.poses_csv.empty()) {
     poses = std::fopen(a.poses_csv.c_str(), "w");
@@ -227,7 +275,44 @@ void add_bench_command(CLI::App& app, int& exit_code) {
   g->add_option("--poses-csv", args->poses_csv,
                 "Write every served pose with its true error as CSV (large: about 100 bytes per pose)");
   g->add_flag("--quiet", args->quiet, "No progress on stderr");
-  g->callback([args, &exit_code] { exit_code = run_guarantee(*args); });
+  g->add_option("--max-violations", args->max_violations,
+                "Violations (Ok poses beyond 2 mm or their bound) listed per mode, the worst first; counts stay exact")
+      ->capture_default_str();
+  CLI::Option* worlds =
+      g->add_option("--worlds", args->worlds,
+                    "Run the generated worlds A-B (seeds: train 1-999, test 1000-1999), each calibrated at start-up "
+                    "and run once with noise seed world + 1");
+  worlds->excludes(g->get_option("--scenario"))->excludes(g->get_option("--seeds"))->excludes(
+      g->get_option("--poses-csv"));
+  g->add_option("--shard", args->shard, "With --worlds: run only shard i of N (1-based; for job arrays)")
+      ->needs(worlds);
+  g->add_option("--jobs", args->jobs, "With --worlds: worlds run at once (default: one per core)")->needs(worlds);
+  g->callback([args, &exit_code] {
+    if (args->worlds.empty()) {
+      exit_code = run_guarantee(*args);
+      return;
+    }
+    WorldsArgs w;
+    w.worlds = args->worlds;
+    w.shard = args->shard;
+    w.duration_s = args->duration_s;
+    w.bound_margin_mm = args->bound_margin_mm;
+    w.max_violations = args->max_violations;
+    w.jobs = args->jobs;
+    w.calibration = args->calibration;
+    w.out = args->out;
+    w.quiet = args->quiet;
+    exit_code = run_worlds_guarantee(w);
+  });
+
+  auto merge = std::make_shared<MergeArgs>();
+  CLI::App* m = bench->add_subcommand(
+      "guarantee-merge", "Merge the --out reports of shards of a `guarantee --worlds` run and print the whole run's table");
+  m->add_option("reports", merge->files, "Shard reports (JSON written by bench guarantee --worlds --out)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  m->add_option("--out", merge->out, "Write the merged report as JSON");
+  m->callback([merge, &exit_code] { exit_code = run_guarantee_merge(*merge); });
 }
 
 }  // namespace hybridtrack::app
