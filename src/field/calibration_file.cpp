@@ -224,6 +224,7 @@ Result<json> calibration_to_json(const Calibration& c) {
   j["tools"] = c.tools;
   if (c.bound_coverage.measured) {
     j["bound_coverage"] = json{{"extra_mm", c.bound_coverage.extra_mm},
+                               {"confidence", c.bound_coverage.confidence},
                                {"gaps", c.bound_coverage.gaps},
                                {"poses", c.bound_coverage.poses},
                                {"share_beyond", c.bound_coverage.share_beyond}};
@@ -370,13 +371,18 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
     if (!poses) return wrap(poses.error());
     auto share = jf::number_at(*coverage, "share_beyond", "bound_coverage");
     if (!share) return wrap(share.error());
+    auto confidence = jf::number_at(*coverage, "confidence", "bound_coverage");
+    if (!confidence) return wrap(confidence.error());
+    if (!(*confidence > 0.0 && *confidence < 1.0)) {
+      return error(ErrorCode::Parse, fmt::format("bound_coverage: confidence {} must be in (0, 1)", *confidence));
+    }
     if (!(*factor >= 0.0) || *gaps < 0.0 || *poses < 0.0 || !(*share >= 0.0 && *share <= 1.0)) {
       return error(ErrorCode::Parse, fmt::format("bound_coverage: extra_mm {} must be >= 0, gaps {} and poses {} >= 0, "
                                                  "share_beyond {} in [0, 1]",
                                                  *factor, *gaps, *poses, *share));
     }
-    c.bound_coverage = BoundCoverage{true, *factor, static_cast<std::size_t>(*gaps), static_cast<std::size_t>(*poses),
-                                     *share};
+    c.bound_coverage = BoundCoverage{true, *factor, *confidence, static_cast<std::size_t>(*gaps),
+                                     static_cast<std::size_t>(*poses), *share};
   }
 
   auto margin = jf::number_at(j, "volume_margin_mm", "");

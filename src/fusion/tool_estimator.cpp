@@ -65,6 +65,10 @@ Result<void> validate(const FusionOptions& o) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("em_systematic_sigma_mm {} is not finite and >= 0", o.em_systematic_sigma_mm));
   }
+  if (!positive(o.prediction_memory_s)) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("prediction_memory_s {} is not finite and > 0", o.prediction_memory_s));
+  }
   if (!positive(o.optical_sigma_rad)) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("optical_sigma_rad {} is not finite and > 0", o.optical_sigma_rad));
@@ -88,6 +92,19 @@ void ToolEstimator::on_optical(double t_s, const Pose& T, TrackingStatus status,
   optical_sigma_mm_ = sigma_mm;
 
   observe_bias(t_s, T, sigma_mm);
+  if (filter_.initialised() && t_s > last_optical_fused_s_) {
+    // How far the filter's prediction from the last optical frame missed this one, beyond
+    // the noise of both; a pose served between frames may miss as much (scaled by age^2).
+    const double horizon = t_s - last_optical_fused_s_;
+    const double miss = (filter_.pose_at(t_s).translation() - T.translation()).norm() -
+                        options_.bound_sigmas * std::hypot(sigma_mm, filter_.position_sigma_mm(t_s));
+    const double decayed = prediction_miss_mm_s2_ * std::exp(-(t_s - prediction_miss_t_s_) / options_.prediction_memory_s);
+    const double now = miss > 0.0 && horizon > 0.0 ? miss / (horizon * horizon) : 0.0;
+    if (now >= decayed) {
+      prediction_miss_mm_s2_ = now;
+      prediction_miss_t_s_ = t_s;
+    }
+  }
   if (!filter_.initialised()) {
     restart_filter(t_s, T, sigma_mm, options_.optical_sigma_rad);
   } else {
@@ -288,6 +305,11 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
     }
   } else if (last_em_fused_s_ > -kInf) {
     systematic = em_systematic_mm(t_s) + options_.em_systematic_extra_mm;
+  }
+  // A pose predicted beyond its last optical frame may miss as the recent predictions did.
+  if (optical_current && age_optical > 0.0 && std::isfinite(prediction_miss_t_s_)) {
+    const double miss = prediction_miss_mm_s2_ * std::exp(-(t_s - prediction_miss_t_s_) / options_.prediction_memory_s);
+    systematic += miss * age_optical * age_optical;
   }
   out.error_bound_mm = options_.bound_sigmas * sigma + systematic + offset.norm();
   out.error_bound_systematic_mm = systematic;

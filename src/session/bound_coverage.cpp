@@ -71,6 +71,7 @@ BoundCoverageReport measure_bound_coverage(const std::vector<Sample>& optical, c
   const double t_mid = 0.5 * (t_begin + t_end);
 
   std::vector<double> factors;
+  std::vector<double> excess;  ///< per judged pose: error - bound (mm)
   std::size_t poses = 0, beyond = 0;
   std::size_t gap_id = 0;
   for (int half = 0; half < 2; ++half) {
@@ -168,6 +169,7 @@ BoundCoverageReport measure_bound_coverage(const std::vector<Sample>& optical, c
           p_true = T_opt_ref->inverse() * p_true;
         }
         const double error = (x.p_mm - p_true).norm();
+        excess.push_back(error - x.bound_mm);
         ++poses;
         if (error > x.bound_mm) ++beyond;
         gap_max[x.gap] = std::max(gap_max[x.gap], error - x.bound_mm);
@@ -184,7 +186,15 @@ BoundCoverageReport measure_bound_coverage(const std::vector<Sample>& optical, c
   }
   report.gap_excess_mm = factors;
   report.coverage.measured = true;
-  report.coverage.extra_mm = std::max(0.0, *std::max_element(factors.begin(), factors.end()));
+  // The confidence quantile of the poses' excess, with the finite-sample (conformal) rank
+  // ceil((n + 1) level); beyond the largest when n is too small for the level.
+  std::sort(excess.begin(), excess.end());
+  const double rank = std::ceil((static_cast<double>(excess.size()) + 1.0) * options.confidence);
+  const double q = rank > static_cast<double>(excess.size()) ? excess.back()
+                                                              : excess[static_cast<std::size_t>(rank) - 1];
+  report.coverage.extra_mm = std::max(0.0, q);
+  report.coverage.confidence = options.confidence;
+  report.worst_excess_mm = excess.back();
   report.coverage.gaps = factors.size();
   report.coverage.poses = poses;
   report.coverage.share_beyond = poses > 0 ? static_cast<double>(beyond) / static_cast<double>(poses) : 0.0;

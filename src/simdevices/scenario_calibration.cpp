@@ -274,10 +274,12 @@ Result<ScenarioCalibration> calibrate_scenario(const sim::Scene& scene, const Sc
       samples->optical, samples->em, samples->tools, pairs->pairs, pairs->t_s, options.calibrate, engine_for);
   if (coverage.usable()) {
     out.calibration.bound_coverage = coverage.coverage;
-    figures.notes.push_back(fmt::format("EM bound coverage: +{:.2f} mm covers {} held-out occlusions of the run ({} "
-                                        "EM poses that could be Ok, {:.2f} % beyond their bound without it)",
-                                        coverage.coverage.extra_mm, coverage.coverage.gaps, coverage.coverage.poses,
-                                        100.0 * coverage.coverage.share_beyond));
+    figures.notes.push_back(fmt::format("EM bound coverage: +{:.2f} mm brings {:.1f} % of the EM poses that could be Ok "
+                                        "within their bound in {} held-out occlusions of the run ({} poses, {:.2f} % "
+                                        "beyond without it, worst {:.2f} mm beyond)",
+                                        coverage.coverage.extra_mm, 100.0 * coverage.coverage.confidence,
+                                        coverage.coverage.gaps, coverage.coverage.poses,
+                                        100.0 * coverage.coverage.share_beyond, coverage.worst_excess_mm));
   } else {
     figures.notes.push_back(fmt::format("EM bound coverage: not measured ({})", coverage.why_not));
   }

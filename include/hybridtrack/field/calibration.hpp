@@ -92,9 +92,10 @@ struct DeviceFigures {
 /// of the run.
 struct BoundCoverage {
   bool measured = false;  ///< false: not measured, no allowance
-  /// Added to EM's systematic bound (mm, >= 0): the largest excess of an error over its bound
-  /// in any held-out gap.
+  /// Added to EM's systematic bound (mm, >= 0): the `confidence` quantile of the excess of
+  /// an error over its bound.
   double extra_mm = 0.0;
+  double confidence = 0.999;  ///< the stated coverage of the bound with the allowance
   std::size_t gaps = 0;   ///< held-out gaps judged
   std::size_t poses = 0;  ///< EM poses in them that could have been Ok
   /// The share of those poses beyond their bound without the allowance.

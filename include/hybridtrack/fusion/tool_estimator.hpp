@@ -82,6 +82,9 @@ struct FusionOptions {
   /// (mm): its systematic error may change between two optical frames (a distorter moves),
   /// so it only smooths the optical track instead of pulling it.
   double em_systematic_sigma_mm = 0.5;
+  /// How long the filter's recent prediction misses weigh in the bound of a pose predicted
+  /// beyond its last optical frame (s, > 0): the miss decays as exp(-dt / this).
+  double prediction_memory_s = 2.0;
   /// Added to EM's systematic bound (held bias or calibration allowance) while the optics do
   /// not see the tool (mm, >= 0): what the calibration measured its bound to miss in
   /// held-out occlusions of its run (`field::BoundCoverage`).
@@ -154,6 +157,11 @@ class ToolEstimator {
   Pose pending_T_;
   double pending_sigma_mm_ = 0.0;
   double last_optical_fused_s_ = -std::numeric_limits<double>::infinity();
+  /// How badly the filter predicted the recent optical frames: the excess of each frame's
+  /// innovation over its noise, over the prediction time squared (mm/s^2), the largest
+  /// recently (it decays with `prediction_memory_s`), and when it was last raised.
+  double prediction_miss_mm_s2_ = 0.0;
+  double prediction_miss_t_s_ = -std::numeric_limits<double>::infinity();
   double last_em_fused_s_ = -std::numeric_limits<double>::infinity();
   double em_gated_since_s_ = std::numeric_limits<double>::quiet_NaN();
   bool em_fused_with_bias_ = false;  ///< the last fused EM pose was bias-corrected

@@ -5,11 +5,11 @@
 /// the fusion engine serves each tool from EM alone, while the optical poses held back say
 /// where the tool really was. The run is split in halves and each half is judged under a
 /// calibration fitted to the other half's pairs, so the static model is judged where it was
-/// not fitted. Among the EM poses of a gap that could be served `Ok` (bound within the
-/// error limit), the largest excess of the error over the bound is the gap's; the largest
-/// over all gaps (at least 0) is the allowance the calibration records
-/// (`field::BoundCoverage`) and the engine adds to EM's systematic bound: a conformal bound
-/// at the level n / (n + 1) per gap, for gaps like these.
+/// not fitted. Each EM pose of a gap that could be served `Ok` (bound within the error
+/// limit) is judged by its excess, error - bound; the `confidence` quantile of the excesses
+/// (at the conformal rank ceil((n + 1) confidence), at least 0) is the allowance the
+/// calibration records (`field::BoundCoverage`) and the engine adds to EM's systematic bound,
+/// so that on occlusions like these that share of such poses lies within its bound.
 
 #include <functional>
 #include <string>
@@ -32,11 +32,13 @@ struct BoundCoverageOptions {
   /// further on, so that gaps fall on different motion.
   std::size_t phases = 4;
   double max_truth_gap_s = 0.1;  ///< optical poses further apart do not interpolate a truth (s)
+  double confidence = 0.999;     ///< the bound's stated coverage, in (0, 1)
 };
 
 struct BoundCoverageReport {
   field::BoundCoverage coverage;  ///< measured false when no gap could be judged
   std::vector<double> gap_excess_mm;  ///< per judged gap, its largest excess (mm, may be < 0)
+  double worst_excess_mm = 0.0;       ///< the largest excess of any pose (mm)
   std::string why_not;             ///< why not measured (a half could not be calibrated, no gaps)
   [[nodiscard]] bool usable() const { return coverage.measured; }
 };

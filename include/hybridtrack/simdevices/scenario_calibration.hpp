@@ -31,11 +31,17 @@ inline constexpr double kMinCalibrationRunS = 1.0;
 
 /// Version of the cache layout and of what a key covers; part of every key, so raising it
 /// turns every older entry into a miss.
-inline constexpr int kCalibrationCacheVersion = 6;  // 3: pairs and device figures from the devices' samples
+inline constexpr int kCalibrationCacheVersion = 7;  // 3: pairs and device figures from the devices' samples
 
 /// Settings of `calibrate_scenario`.
 struct ScenarioCalibrationOptions {
-  field::CalibrateOptions calibrate;  ///< the fit: method, cross-validation, volume margin, ...
+  /// The fit: method, cross-validation, volume margin, ...; robust by default, because a
+  /// session calibrates with every tool it sees and one held on steel must not pull the fit.
+  field::CalibrateOptions calibrate = [] {
+    field::CalibrateOptions c;
+    c.robust = true;
+    return c;
+  }();
   /// Length of the calibration run from t = 0 (s, finite, > kMinCalibrationRunS); unset: up
   /// to the environment's first change, at most the scene's duration.
   std::optional<double> calibrate_until_s;
