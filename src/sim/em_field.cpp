@@ -56,6 +56,12 @@ Eigen::Matrix3d coil_matrix_with_errors(const Eigen::Vector3d& gain_error, const
   return C;
 }
 
+Eigen::Matrix3d coil_matrix_with_gains(const Eigen::Matrix3d& coil_directions, const Eigen::Vector3d& gain_error) {
+  Eigen::Matrix3d C;
+  for (int j = 0; j < 3; ++j) C.col(j) = (1.0 + gain_error(j)) * coil_directions.col(j);
+  return C;
+}
+
 Result<void> validate(const EmEnvironment& environment) {
   if (!finite_vec(environment.earth_field)) {
     return fail(ErrorCode::InvalidArgument, "earth field has a NaN or Inf entry");
@@ -180,10 +186,22 @@ Eigen::Matrix3d coupling(const EmEmitter& emitter, const Pose& T_emitter_sensor)
   return R_emitter_sensor.transpose() * H;
 }
 
-void add_field_noise(Eigen::Matrix3d& S, double sigma_fu, std::mt19937_64& rng) {
+void add_field_noise(Eigen::Matrix3d& S, double sigma_fu, std::mt19937_64& rng, double tail_dof) {
+  assert(valid_noise_tail_dof(tail_dof));
   if (!(sigma_fu > 0.0)) return;
-  std::normal_distribution<double> noise(0.0, sigma_fu);
-  for (int i = 0; i < 9; ++i) S.data()[i] += noise(rng);
+  if (tail_dof == 0.0) {
+    std::normal_distribution<double> noise(0.0, sigma_fu);
+    for (int i = 0; i < 9; ++i) S.data()[i] += noise(rng);
+    return;
+  }
+  // A Student-t variable has variance nu / (nu - 2); scale it back to sigma.
+  std::student_t_distribution<double> noise(tail_dof);
+  const double scale = sigma_fu * std::sqrt((tail_dof - 2.0) / tail_dof);
+  for (int i = 0; i < 9; ++i) S.data()[i] += scale * noise(rng);
+}
+
+bool valid_noise_tail_dof(double tail_dof) {
+  return tail_dof == 0.0 || (std::isfinite(tail_dof) && tail_dof > 2.0);
 }
 
 }  // namespace hybridtrack::sim

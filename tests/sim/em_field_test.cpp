@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
+#include <utility>
 
 namespace hybridtrack::sim {
 namespace {
@@ -246,6 +248,69 @@ TEST(FieldNoise, EntriesGetIndependentGaussianNoiseOfTheGivenSigma) {
   Eigen::Matrix3d untouched = Eigen::Matrix3d::Identity();
   add_field_noise(untouched, 0.0, rng);
   EXPECT_EQ(untouched, Eigen::Matrix3d::Identity());
+}
+
+TEST(FieldNoise, GaussianIsTheDefaultAndDrawsExactlyTheNormalSequence) {
+  // Known answer: tail_dof 0 adds the nine normal draws of the generator in storage order.
+  std::mt19937_64 rng(21), same(21);
+  Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+  add_field_noise(S, 0.4, rng, 0.0);
+  std::normal_distribution<double> normal(0.0, 0.4);
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(S.data()[i], normal(same)) << i;
+  EXPECT_EQ(rng(), same());  // nothing more was drawn
+}
+
+/// Share of noise entries beyond 3 sigma and the entries' RMS, over `matrices` draws.
+std::pair<double, double> tail_share_and_rms(double sigma, double tail_dof, int matrices, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  double sum_sq = 0.0;
+  int beyond = 0;
+  for (int i = 0; i < matrices; ++i) {
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    add_field_noise(S, sigma, rng, tail_dof);
+    sum_sq += S.squaredNorm();
+    for (int k = 0; k < 9; ++k) beyond += std::abs(S.data()[k]) > 3.0 * sigma ? 1 : 0;
+  }
+  const double count = 9.0 * matrices;
+  return {beyond / count, std::sqrt(sum_sq / count)};
+}
+
+TEST(FieldNoise, StudentTailsKeepTheSigmaAndPutMoreEntriesFarOut) {
+  const double sigma = 0.3;
+  const auto [gauss_share, gauss_rms] = tail_share_and_rms(sigma, 0.0, 20000, 3);
+  // nu = 5: P(|t_5| > 3 sqrt(5/3)) = 1.17 %, finite fourth moment (the RMS converges).
+  const auto [t5_share, t5_rms] = tail_share_and_rms(sigma, 5.0, 20000, 3);
+  // nu = 3: P(|t_3| > 3 sqrt(3)) = 1.38 %; its sample RMS converges slowly (infinite kurtosis).
+  const auto [t3_share, t3_rms] = tail_share_and_rms(sigma, 3.0, 20000, 3);
+  EXPECT_NEAR(gauss_share, 0.0027, 0.0008);
+  EXPECT_NEAR(t5_share, 0.0117, 0.0015);
+  EXPECT_NEAR(t3_share, 0.0138, 0.0015);
+  EXPECT_NEAR(gauss_rms, sigma, 0.02 * sigma);
+  EXPECT_NEAR(t5_rms, sigma, 0.04 * sigma);
+  EXPECT_NEAR(t3_rms, sigma, 0.15 * sigma);
+  // Many degrees of freedom approach the Gaussian (P(|t_200| > 3 sqrt(200/198)) = 0.29 %).
+  const auto [t200_share, t200_rms] = tail_share_and_rms(sigma, 200.0, 20000, 3);
+  EXPECT_NEAR(t200_share, 0.0029, 0.0008);
+  EXPECT_NEAR(t200_rms, sigma, 0.02 * sigma);
+}
+
+TEST(FieldNoise, TailDegreesOfFreedomAreZeroOrAboveTwo) {
+  EXPECT_TRUE(valid_noise_tail_dof(0.0));
+  EXPECT_TRUE(valid_noise_tail_dof(2.5));
+  EXPECT_TRUE(valid_noise_tail_dof(30.0));
+  EXPECT_FALSE(valid_noise_tail_dof(2.0));  // infinite variance: no sigma to scale to
+  EXPECT_FALSE(valid_noise_tail_dof(1.0));
+  EXPECT_FALSE(valid_noise_tail_dof(-3.0));
+  EXPECT_FALSE(valid_noise_tail_dof(std::numeric_limits<double>::infinity()));
+  EXPECT_FALSE(valid_noise_tail_dof(std::numeric_limits<double>::quiet_NaN()));
+}
+
+TEST(EmEmitter, CoilMatrixWithGainsIsTheFullFormulaBitForBit) {
+  const Eigen::Vector3d tilt(0.004, -0.002, 0.003), gain(0.004, -0.004, 0.002);
+  const Eigen::Matrix3d directions = coil_matrix_with_errors(Eigen::Vector3d::Zero(), tilt);
+  EXPECT_EQ(coil_matrix_with_gains(directions, gain), coil_matrix_with_errors(gain, tilt));
+  EXPECT_EQ(coil_matrix_with_gains(directions, Eigen::Vector3d::Zero()), directions);
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(directions.col(j).norm(), 1.0, 1e-15);
 }
 
 }  // namespace

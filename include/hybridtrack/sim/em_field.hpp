@@ -68,6 +68,13 @@ struct EmEmitter {
 [[nodiscard]] Eigen::Matrix3d coil_matrix_with_errors(const Eigen::Vector3d& gain_error,
                                                       const Eigen::Vector3d& tilt_rad);
 
+/// The coil matrix with per-coil gain errors `gain_error` (dimensionless) applied to
+/// `coil_directions`, the unit coil directions (`coil_matrix_with_errors(0, tilt_rad)`):
+/// col j = (1 + g_j) coil_directions.col(j). Bit for bit `coil_matrix_with_errors(gain_error,
+/// tilt_rad)`, without its trigonometry: for gains that change every cycle (slow drift).
+[[nodiscard]] Eigen::Matrix3d coil_matrix_with_gains(const Eigen::Matrix3d& coil_directions,
+                                                     const Eigen::Vector3d& gain_error);
+
 /// A ferromagnetic sphere, magnetised to first order by the field at its centre:
 /// m = 4 pi a^3 (mu_r - 1)/(mu_r + 2) H (sphere in a uniform field, demagnetising factor 1/3).
 struct InducedSphere {
@@ -158,10 +165,19 @@ struct EmRawCycle {
 /// Coupling matrix in free space (no distorters), fu.
 [[nodiscard]] Eigen::Matrix3d coupling(const EmEmitter& emitter, const Pose& T_emitter_sensor);
 
-/// Adds independent zero-mean Gaussian noise of standard deviation `sigma_fu` to each of the
-/// nine entries of `S` (fu), the sensor's measurement noise; sigma <= 0 leaves S unchanged.
-/// No allocation. For a sigma that matches the Flock of Birds resolution see
-/// `field_noise_sigma` in `em_solver.hpp`.
-void add_field_noise(Eigen::Matrix3d& S, double sigma_fu, std::mt19937_64& rng);
+/// Adds independent zero-mean noise of standard deviation `sigma_fu` to each of the nine
+/// entries of `S` (fu), the sensor's measurement noise; sigma <= 0 leaves S unchanged (and
+/// draws nothing). `tail_dof` picks the distribution: 0 (the default) Gaussian; nu > 2 a
+/// Student-t with nu degrees of freedom scaled by sqrt((nu - 2) / nu) so that its standard
+/// deviation is still `sigma_fu` (heavier tails, same sigma: about 1.4 % of the entries
+/// beyond 3 sigma at nu = 3 against 0.27 % for a Gaussian). The Gaussian case draws exactly
+/// what it always did. nu in (0, 2] has no finite sigma and is a precondition violation
+/// (asserted; `SimulatedWorld::create` and the scene file refuse it). No allocation. For a
+/// sigma that matches the Flock of Birds resolution see `field_noise_sigma` in `em_solver.hpp`.
+void add_field_noise(Eigen::Matrix3d& S, double sigma_fu, std::mt19937_64& rng, double tail_dof = 0.0);
+
+/// True when `tail_dof` is a valid `add_field_noise` distribution choice: 0 (Gaussian) or a
+/// finite number of degrees of freedom > 2 (a Student-t with a finite standard deviation).
+[[nodiscard]] bool valid_noise_tail_dof(double tail_dof);
 
 }  // namespace hybridtrack::sim
