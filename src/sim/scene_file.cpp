@@ -485,7 +485,8 @@ void SceneReader::read_em(const TomlTable& table, Scene& scene) {
 }
 
 ToolSpec SceneReader::read_tool(const TomlTable& table, std::size_t index, std::set<std::uint32_t>& ids) {
-  check_keys(table, {"name", "id", "leds", "led", "led_half_angle_deg", "tip_mm", "em_sensor", "start", "trajectory"});
+  check_keys(table, {"name", "id", "leds", "led", "led_half_angle_deg", "tip_mm", "em_sensor", "freehand_pairs",
+                     "start", "trajectory"});
   ToolSpec tool;
   tool.name = name(table);
 
@@ -573,6 +574,12 @@ ToolSpec SceneReader::read_tool(const TomlTable& table, std::size_t index, std::
   if (!tool.optical && tool.em_sensors.empty()) {
     fail_at(ErrorCode::InvalidArgument, table.line, table.path,
             fmt::format("tool \"{}\" has no LEDs and no [[tools.em_sensor]]: nothing can track it", tool.name));
+  }
+
+  if (const toml::node* freehand = find(table, "freehand_pairs")) {
+    const auto* flag = freehand->as_boolean();
+    if (flag == nullptr) fail_type(*freehand, key_path_child(table.path, "freehand_pairs"), "true or false");
+    tool.freehand_pairs = flag->get();
   }
 
   const Pose start = pose(table, "start", FrameRule::Any);

@@ -176,7 +176,8 @@ class FreehandCollector {
     for (std::size_t i = 0; i < sensors_.size(); ++i) {
       const EmSensorRef& ref = world.em_sensors()[i];
       SensorState& s = sensors_[i];
-      s.slot = slot_of_tool[ref.tool_index];
+      // A tool that is not moved for calibration (ToolSpec::freehand_pairs) gives no rows.
+      s.slot = scene.tools[ref.tool_index].freehand_pairs ? slot_of_tool[ref.tool_index] : SIZE_MAX;
       s.spec = &scene.tools[ref.tool_index].em_sensors[ref.sensor_in_tool];
       if (s.slot != SIZE_MAX) {
         s.pending.resize(pending_capacity_);

@@ -671,6 +671,8 @@ const Mutation kMutations[] = {
     {"TrajectoryPastTheEnd", "duration_s = 320.0", "duration_s = 300.0", "[[em.trajectory]]",
      "em.trajectory: ends at 305 s, after the scene's duration_s = 300 s", kInvalid},
     {"EmRateZero", "rate_hz = 144", "rate_hz = 0", "rate_hz", "em.rate_hz: must be > 0, got 0", kInvalid},
+    {"FreehandPairsNotABool", "leds = \"reference4\"", "leds = \"reference4\"\nfreehand_pairs = 1", "freehand_pairs",
+     "tools[1].freehand_pairs: expected true or false, got integer 1", kParse},
     // -- validators of the physics library
     {"OpticalVolumeInverted", "min_depth_mm = 600", "min_depth_mm = 3000", "[optical]",
      "optical: optical tracker max_depth_mm = 2400 must be > min_depth_mm", kInvalid},
@@ -720,6 +722,17 @@ INSTANTIATE_TEST_SUITE_P(Mutations, SceneMutation, ::testing::ValuesIn(kMutation
                          [](const ::testing::TestParamInfo<Mutation>& param) {
                            return std::string(param.param.label);
                          });
+
+TEST(SceneFile, FreehandPairsIsTrueUnlessATableSaysFalse) {
+  const Result<Scene> plain = parse_scene(kExample, "example.toml");
+  ASSERT_TRUE(plain.has_value()) << plain.error().message;
+  for (const ToolSpec& tool : plain->tools) EXPECT_TRUE(tool.freehand_pairs) << tool.name;
+  const Result<Scene> scene =
+      parse_scene(mutate(kExample, "leds = \"reference4\"", "leds = \"reference4\"\nfreehand_pairs = false"), "x.toml");
+  ASSERT_TRUE(scene.has_value()) << scene.error().message;
+  EXPECT_TRUE(scene->tools[0].freehand_pairs);
+  EXPECT_FALSE(scene->tools[1].freehand_pairs);
+}
 
 TEST(SceneFileErrors, UntrackableToolSaysWhy) {
   const std::string text =

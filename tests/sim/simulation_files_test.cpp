@@ -279,6 +279,33 @@ TEST(SimulationFiles, WithoutOpticalToolsWritesNoCalibrationFiles) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(SimulationFiles, AToolNotMovedToCalibrateGivesNoFreehandPairs) {
+  // or-case's sweep (2-61 s) gives stylus rows; with freehand_pairs off it gives none.
+  std::random_device rd;
+  const auto run = [&](bool stylus_pairs) -> std::size_t {
+    auto scene = load_scenario("or-case");
+    EXPECT_TRUE(scene) << scene.error().message;
+    if (!scene) return 0;
+    for (ToolSpec& tool : scene->tools) {
+      if (tool.name == "Stylus") tool.freehand_pairs = stylus_pairs;
+    }
+    auto world = SimulatedWorld::create(std::move(*scene));
+    EXPECT_TRUE(world) << world.error().message;
+    if (!world) return 0;
+    const auto dir =
+        std::filesystem::temp_directory_path() / ("hybridtrack-simulation-files-fh-" + std::to_string(rd()));
+    SimulationFileOptions options;
+    options.out_dir = dir;
+    options.duration_s = 30.0;
+    auto summary = write_simulation(*world, options);
+    EXPECT_TRUE(summary) << summary.error().message;
+    std::filesystem::remove_all(dir);
+    return summary ? summary->freehand_rows : 0;
+  };
+  EXPECT_GT(run(true), 50u);
+  EXPECT_EQ(run(false), 0u);
+}
+
 TEST(SimulationFiles, RejectsFreehandOptionsOutOfDomain) {
   auto scene = load_scenario("paper-lab");
   ASSERT_TRUE(scene) << scene.error().message;

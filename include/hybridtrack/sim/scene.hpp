@@ -36,6 +36,10 @@ struct ToolSpec {
   std::vector<EmSensorSpec> em_sensors;    ///< sensors on this tool
   Eigen::Vector3d p_tip_in_tool = Eigen::Vector3d::Zero();  ///< tool tip (mm)
   Trajectory T_world_tool;                 ///< where the tool is (its dwells are calibration points)
+  /// Whether its slow free-hand motion gives calibration pairs (freehand.csv; default true).
+  /// False for a tool nobody moves to calibrate, such as a patient reference that only
+  /// breathes in place: its pairs would pile thousands of rows onto one spot of the field.
+  bool freehand_pairs = true;
 };
 
 /// A ferromagnetic distorter, defined in its own frame (sphere centred at the origin, rod

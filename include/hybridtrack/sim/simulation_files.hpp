@@ -10,7 +10,8 @@
 ///                the optical reference of the same point (the issue-4 pairs format)
 ///   handeye.csv  per dwell and EM sensor on a tool with LEDs: the averaged EM reading and
 ///                the averaged optical MARKER pose T_opt_tool (input of `hybridtrack handeye`)
-///   freehand.csv slow free-hand motion of tools with LEDs and EM sensors: each accepted Ok
+///   freehand.csv slow free-hand motion of tools with LEDs and EM sensors (and
+///                `ToolSpec::freehand_pairs`): each accepted Ok
 ///                EM sample with the optical reference of the same point at the same instant
 ///                (tool pose interpolated between the bracketing optical frames)
 ///   events.csv   the scene's scripted events
