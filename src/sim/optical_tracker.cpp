@@ -45,6 +45,7 @@ Result<OpticalTool> OpticalTool::create(std::uint32_t tool_id, std::span<const E
     return fail(ErrorCode::InvalidArgument, fmt::format("tool {}: tip has a NaN or Inf coordinate", tool_id));
   }
   OpticalTool tool;
+  tool.d_led_.fill(Eigen::Vector3d::Zero());
   tool.id_ = tool_id;
   tool.count_ = n;
   tool.half_angle_rad_ = emission_half_angle_rad;
@@ -62,6 +63,22 @@ Result<OpticalTool> OpticalTool::create(std::uint32_t tool_id, std::span<const E
     tool.n_led_[i] = n_leds_in_tool[i] / norm;
   }
   return tool;
+}
+
+Result<OpticalTool> OpticalTool::with_led_displacement(std::span<const Eigen::Vector3d> d_leds_in_tool_mm) const {
+  if (d_leds_in_tool_mm.size() != count_) {
+    return fail(ErrorCode::InvalidArgument,
+                fmt::format("tool {}: {} LED displacements for {} LEDs", id_, d_leds_in_tool_mm.size(), count_));
+  }
+  OpticalTool bent = *this;
+  for (std::size_t i = 0; i < count_; ++i) {
+    if (!finite(d_leds_in_tool_mm[i])) {
+      return fail(ErrorCode::InvalidArgument,
+                  fmt::format("tool {}: LED {} displacement has a NaN or Inf coordinate", id_, i));
+    }
+    bent.d_led_[i] = d_leds_in_tool_mm[i];
+  }
+  return bent;
 }
 
 OpticalTool make_stylus_tool(std::uint32_t tool_id) {
@@ -126,6 +143,12 @@ Result<OpticalTracker> OpticalTracker::create(const OpticalTrackerConfig& c) {
   }
   if (bad(c.latency_s) || c.latency_s < 0.0) return bad_field("latency_s", c.latency_s, ">= 0");
   if (bad(c.clock_offset_s)) return bad_field("clock_offset_s", c.clock_offset_s, "finite");
+  if (bad(c.latency_jitter_s) || c.latency_jitter_s < 0.0) {
+    return bad_field("latency_jitter_s", c.latency_jitter_s, ">= 0");
+  }
+  if (c.stated_latency_s && (bad(*c.stated_latency_s) || *c.stated_latency_s < 0.0)) {
+    return bad_field("stated_latency_s", *c.stated_latency_s, ">= 0");
+  }
   return OpticalTracker(c);
 }
 
@@ -170,6 +193,11 @@ Timestamps OpticalTracker::timestamps(double t_true_s) const {
   return Timestamps{.device_s = t_true_s + config_.clock_offset_s, .host_s = t_true_s + config_.latency_s};
 }
 
+double OpticalTracker::draw_host_delay_s(std::mt19937_64& rng) const {
+  if (!(config_.latency_jitter_s > 0.0)) return config_.latency_s;
+  return config_.latency_s + std::uniform_real_distribution<double>(0.0, config_.latency_jitter_s)(rng);
+}
+
 double OpticalTracker::frame_period_s(std::span<const std::size_t> led_counts_per_tool) const {
   std::size_t total = 0;
   for (const std::size_t count : led_counts_per_tool) total += count;
@@ -199,7 +227,9 @@ OpticalMeasurement OpticalTracker::measure(const OpticalTool& tool, const Pose& 
   double fle_sq_sum = 0.0;
   std::size_t seen = 0;
   for (std::size_t i = 0; i < tool.led_count(); ++i) {
-    const Eigen::Vector3d p_led_opt = T_opt_tool_true * p_leds[i];
+    // Where the LED actually is (a bent marker's is off its design position); the fit
+    // below uses the design position.
+    const Eigen::Vector3d p_led_opt = T_opt_tool_true * tool.p_led_actual_in_tool(i);
     const Eigen::Vector3d n_led_opt = R_opt_tool * n_leds[i];
     if (!led_visible(p_led_opt, n_led_opt, tool.emission_half_angle_rad(), occluders)) continue;
     const double range = p_led_opt.norm();

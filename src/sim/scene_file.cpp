@@ -401,7 +401,7 @@ Trajectory SceneReader::trajectory(const TomlTable& owner, const Pose& start, Fr
 void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
   check_keys(table, {"pose", "device_id", "baseline_mm", "min_depth_mm", "max_depth_mm", "half_angle_x_deg",
                      "half_angle_y_deg", "angular_sigma_deg", "floor_sigma_mm", "led_slot_s", "frame_overhead_s",
-                     "latency_s", "clock_offset_s"});
+                     "latency_s", "clock_offset_s", "latency_jitter_s", "stated_latency_s"});
   OpticalTrackerConfig& c = scene.optical;
   if (const toml::node* id = find(table, "device_id")) {
     c.device_id = static_cast<std::uint32_t>(
@@ -425,6 +425,8 @@ void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
   c.frame_overhead_s = optional_number(table, "frame_overhead_s").value_or(c.frame_overhead_s);
   c.latency_s = optional_number(table, "latency_s").value_or(c.latency_s);
   c.clock_offset_s = optional_number(table, "clock_offset_s").value_or(c.clock_offset_s);
+  c.latency_jitter_s = optional_number(table, "latency_jitter_s", Domain::NonNegative).value_or(c.latency_jitter_s);
+  if (auto stated = optional_number(table, "stated_latency_s", Domain::NonNegative)) c.stated_latency_s = *stated;
   if (Result<OpticalTracker> tracker = OpticalTracker::create(c); !tracker) {
     fail_at(tracker.error().code, table.line, table.path, tracker.error().message);
   }
@@ -433,9 +435,10 @@ void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
 }
 
 void SceneReader::read_em(const TomlTable& table, Scene& scene) {
-  check_keys(table,
-             {"pose", "trajectory", "device_id", "rate_hz", "coil_gain_error", "coil_tilt_deg", "position_noise_mm",
-              "noise_range_mm", "hemisphere", "earth_field_world", "max_range_mm", "latency_s", "clock_offset_s"});
+  check_keys(table, {"pose", "trajectory", "device_id", "rate_hz", "coil_gain_error", "coil_tilt_deg",
+                     "position_noise_mm", "noise_range_mm", "hemisphere", "earth_field_world", "max_range_mm",
+                     "latency_s", "clock_offset_s", "noise_tail_dof", "burst_rate_per_min", "burst_duration_s",
+                     "burst_noise_factor", "latency_jitter_s", "gain_drift_per_hour"});
   EmDeviceSpec& em = scene.em;
   if (const toml::node* id = find(table, "device_id")) {
     em.device_id = static_cast<std::uint32_t>(
@@ -479,14 +482,46 @@ void SceneReader::read_em(const TomlTable& table, Scene& scene) {
   em.latency_s = optional_number(table, "latency_s", Domain::NonNegative).value_or(em.latency_s);
   em.clock_offset_s = optional_number(table, "clock_offset_s").value_or(em.clock_offset_s);
 
+  // The device's imperfections (scene.hpp; all off when absent).
+  if (auto dof = optional_number(table, "noise_tail_dof", Domain::NonNegative)) {
+    if (!valid_noise_tail_dof(*dof)) {
+      fail_value(need(table, "noise_tail_dof"), key_path_child(table.path, "noise_tail_dof"),
+                 "0 (Gaussian) or > 2 (a Student-t with a finite sigma)");
+    }
+    em.noise_tail_dof = *dof;
+  }
+  em.burst_rate_per_min =
+      optional_number(table, "burst_rate_per_min", Domain::NonNegative).value_or(em.burst_rate_per_min);
+  em.burst_duration_s = optional_number(table, "burst_duration_s", Domain::Positive).value_or(em.burst_duration_s);
+  if (auto factor = optional_number(table, "burst_noise_factor")) {
+    if (!(*factor >= 1.0)) {
+      fail_value(need(table, "burst_noise_factor"), key_path_child(table.path, "burst_noise_factor"), ">= 1");
+    }
+    em.burst_noise_factor = *factor;
+  }
+  em.latency_jitter_s = optional_number(table, "latency_jitter_s", Domain::NonNegative).value_or(em.latency_jitter_s);
+  if (auto drift = optional_vec3(table, "gain_drift_per_hour")) {
+    for (int k = 0; k < 3; ++k) {
+      const double drift_k = (*drift)(k);
+      const double end_gain = 1.0 + em.coil_gain_error(k) + drift_k * scene.duration_s / 3600.0;
+      if (!(end_gain > 0.0)) {
+        fail_value(need(table, "gain_drift_per_hour"), key_path_child(table.path, "gain_drift_per_hour"),
+                   fmt::format("small enough that every coil gain 1 + coil_gain_error + drift * t / 3600 s stays "
+                               "positive up to duration_s = {} s (coil {} reaches {:.6g})",
+                               scene.duration_s, k, end_gain));
+      }
+    }
+    em.gain_drift_per_hour = *drift;
+  }
+
   const Pose start = pose(table, "pose", FrameRule::WorldOrOpt);
   T_world_em0_ = start;
   scene.T_world_em = trajectory(table, start, FrameRule::Any);
 }
 
 ToolSpec SceneReader::read_tool(const TomlTable& table, std::size_t index, std::set<std::uint32_t>& ids) {
-  check_keys(table, {"name", "id", "leds", "led", "led_half_angle_deg", "tip_mm", "em_sensor", "freehand_pairs",
-                     "start", "trajectory"});
+  check_keys(table, {"name", "id", "leds", "led", "led_half_angle_deg", "tip_mm", "led_displacement_mm", "em_sensor",
+                     "freehand_pairs", "start", "trajectory"});
   ToolSpec tool;
   tool.name = name(table);
 
@@ -561,6 +596,24 @@ ToolSpec SceneReader::read_tool(const TomlTable& table, std::size_t index, std::
               optical.error().message);
     }
     tool.optical = std::move(*optical);
+  }
+  if (const toml::node* bent = find(table, "led_displacement_mm")) {
+    const std::string bpath = key_path_child(table.path, "led_displacement_mm");
+    if (!tool.optical) {
+      fail_at(ErrorCode::InvalidArgument, toml_line(*bent), bpath, "has no meaning for a tool without LEDs");
+    }
+    const toml::array* array = bent->as_array();
+    if (array == nullptr) fail_type(*bent, bpath, "an array of [x, y, z] displacements, one per LED");
+    if (array->size() != tool.optical->led_count()) {
+      fail_at(ErrorCode::InvalidArgument, toml_line(*bent), bpath,
+              fmt::format("expected one [x, y, z] per LED: the tool has {} LEDs, got {} displacements",
+                          tool.optical->led_count(), array->size()));
+    }
+    std::vector<Eigen::Vector3d> d_leds;
+    for (std::size_t i = 0; i < array->size(); ++i) d_leds.push_back(vec3((*array)[i], key_path_element(bpath, i)));
+    Result<OpticalTool> bent_tool = tool.optical->with_led_displacement(d_leds);
+    if (!bent_tool) fail_at(bent_tool.error().code, toml_line(*bent), bpath, bent_tool.error().message);
+    tool.optical = std::move(*bent_tool);
   }
 
   for (const TomlTable& sensor : tables(table, "em_sensor")) {

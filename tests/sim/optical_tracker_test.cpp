@@ -7,6 +7,7 @@
 #include <limits>
 #include <numbers>
 #include <random>
+#include <string>
 #include <vector>
 
 namespace hybridtrack::sim {
@@ -345,6 +346,135 @@ TEST(OpticalTracker, SameSeedGivesTheSameMeasurements) {
   EXPECT_EQ(a, b);
   EXPECT_NE(a, c);
   EXPECT_NE(a[0], a[1]);  // noise differs from call to call
+}
+
+// ---- latency as stated and as it is; a bent marker --------------------------------------------
+
+TEST(OpticalTrackerConfig, StatedLatencyIsTheTrueOneUnlessSet) {
+  OpticalTrackerConfig config;
+  config.latency_s = 0.026;
+  EXPECT_EQ(config.stated_latency(), 0.026);
+  config.stated_latency_s = 0.020;
+  EXPECT_EQ(config.stated_latency(), 0.020);
+  ASSERT_TRUE(OpticalTracker::create(config));
+  config.stated_latency_s = -0.02;
+  auto bad = OpticalTracker::create(config);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("stated_latency_s = -0.02 must be >= 0"), std::string::npos)
+      << bad.error().message;
+  config.stated_latency_s.reset();
+  config.latency_jitter_s = -0.001;
+  bad = OpticalTracker::create(config);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("latency_jitter_s = -0.001 must be >= 0"), std::string::npos)
+      << bad.error().message;
+}
+
+TEST(OpticalTracker, HostDelayIsTheLatencyPlusAUniformJitter) {
+  OpticalTrackerConfig config;
+  config.latency_s = 0.020;
+  const OpticalTracker steady = *OpticalTracker::create(config);
+  std::mt19937_64 rng(3), same(3);
+  EXPECT_EQ(steady.draw_host_delay_s(rng), 0.020);
+  EXPECT_EQ(rng(), same());  // nothing drawn without jitter
+  config.latency_jitter_s = 0.003;
+  const OpticalTracker jittery = *OpticalTracker::create(config);
+  double sum = 0.0, lo = 1.0, hi = 0.0;
+  const int n = 20000;
+  for (int k = 0; k < n; ++k) {
+    const double d = jittery.draw_host_delay_s(rng);
+    lo = std::min(lo, d);
+    hi = std::max(hi, d);
+    sum += d;
+  }
+  EXPECT_GE(lo, 0.020);
+  EXPECT_LT(hi, 0.023);
+  EXPECT_NEAR(sum / n, 0.0215, 3e-5);  // sd of the mean: 0.003 / sqrt(12 n) = 6e-6
+}
+
+TEST(OpticalTool, LedDisplacementIsValidatedAndLeavesTheDesignGeometry) {
+  const OpticalTool tool = make_reference_tool(4);
+  const std::array<Eigen::Vector3d, 3> too_few{};
+  auto wrong = tool.with_led_displacement(too_few);
+  ASSERT_FALSE(wrong);
+  EXPECT_EQ(wrong.error().message, "tool 4: 3 LED displacements for 4 LEDs");
+  std::array<Eigen::Vector3d, 4> d{};
+  d.fill(Eigen::Vector3d::Zero());
+  d[2] = Eigen::Vector3d(0.0, std::numeric_limits<double>::quiet_NaN(), 0.0);
+  auto nan = tool.with_led_displacement(d);
+  ASSERT_FALSE(nan);
+  EXPECT_EQ(nan.error().message, "tool 4: LED 2 displacement has a NaN or Inf coordinate");
+  d[2] = Eigen::Vector3d(0.3, -0.4, 1.2);
+  auto bent = tool.with_led_displacement(d);
+  ASSERT_TRUE(bent) << bent.error().message;
+  for (std::size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ(bent->p_leds_in_tool()[i], tool.p_leds_in_tool()[i]) << i;
+    EXPECT_EQ(tool.led_displacement_mm()[i], Eigen::Vector3d::Zero()) << i;  // the original is straight
+  }
+  EXPECT_EQ(bent->led_displacement_mm()[2], d[2]);
+  EXPECT_EQ(bent->p_led_actual_in_tool(2), tool.p_leds_in_tool()[2] + d[2]);
+}
+
+TEST(OpticalTracker, AMarkerWithNoDisplacementMeasuresAsTheStraightOne) {
+  const OpticalTracker tracker = default_tracker();
+  const OpticalTool straight = make_stylus_tool();
+  std::array<Eigen::Vector3d, 16> zero{};
+  zero.fill(Eigen::Vector3d::Zero());
+  const OpticalTool unbent = *straight.with_led_displacement(zero);
+  const Pose T_opt_tool = facing_pose(Eigen::Vector3d(-40, 20, 1400));
+  std::mt19937_64 a(12), b(12);
+  for (int k = 0; k < 20; ++k) {
+    const OpticalMeasurement ma = tracker.measure(straight, T_opt_tool, 0.0, {}, a);
+    const OpticalMeasurement mb = tracker.measure(unbent, T_opt_tool, 0.0, {}, b);
+    ASSERT_EQ(ma.sample.pose.matrix(), mb.sample.pose.matrix());
+    ASSERT_EQ(ma.fre_rms_mm, mb.fre_rms_mm);
+  }
+}
+
+TEST(OpticalTracker, ABentMarkerBiasesThePoseByWhichLedsAreSeen) {
+  // Noise free, reference tool facing the bar at 1000 mm, LED 0 bent by d. The fit maps the
+  // centroid of the visible design LEDs onto the centroid of the measured ones, so the
+  // fitted pose puts that centroid R d / n off (n visible LEDs, the bent one among them),
+  // and a fit without the bent LED is exact.
+  const OpticalTracker tracker = noise_free_tracker();
+  std::array<Eigen::Vector3d, 4> d{};
+  d.fill(Eigen::Vector3d::Zero());
+  d[0] = Eigen::Vector3d(0.8, -0.5, 0.6);
+  const OpticalTool tool = *make_reference_tool().with_led_displacement(d);
+  const Pose T_opt_tool = facing_pose(Eigen::Vector3d(0, 0, 1000));
+  const auto finger_over = [&](std::size_t led) {
+    const Eigen::Vector3d c = T_opt_tool * tool.p_leds_in_tool()[led] - Eigen::Vector3d(0, 0, 10);
+    return Occluder{Capsule{c, c, 8.0}};
+  };
+  const auto centroid_error_mm = [&](const OpticalMeasurement& m) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < tool.led_count(); ++i) {
+      if (m.visible_leds.test(i)) c += tool.p_leds_in_tool()[i] / static_cast<double>(m.visible_count);
+    }
+    return Eigen::Vector3d(m.sample.pose * c - T_opt_tool * c);
+  };
+  std::mt19937_64 rng(13);
+  const Eigen::Vector3d R_d = T_opt_tool.rotation() * d[0];
+
+  const OpticalMeasurement all = tracker.measure(tool, T_opt_tool, 0.0, {}, rng);
+  ASSERT_EQ(all.visible_count, 4u);
+  EXPECT_LT((centroid_error_mm(all) - R_d / 4.0).norm(), 1e-9);
+  EXPECT_GT(all.fre_rms_mm, 0.05);  // the design geometry no longer fits
+  EXPECT_GT(translation_distance_mm(all.sample.pose, T_opt_tool), 0.05);
+
+  const std::array<Occluder, 1> over_1{finger_over(1)};
+  const OpticalMeasurement three = tracker.measure(tool, T_opt_tool, 0.0, over_1, rng);
+  ASSERT_EQ(three.visible_count, 3u);
+  EXPECT_LT((centroid_error_mm(three) - R_d / 3.0).norm(), 1e-9);
+  // Another set of LEDs, another bias of the tool origin.
+  EXPECT_GT(translation_distance_mm(three.sample.pose, all.sample.pose), 0.05);
+
+  const std::array<Occluder, 1> over_0{finger_over(0)};
+  const OpticalMeasurement straight = tracker.measure(tool, T_opt_tool, 0.0, over_0, rng);
+  ASSERT_EQ(straight.visible_count, 3u);
+  EXPECT_FALSE(straight.visible_leds.test(0));
+  EXPECT_LT(translation_distance_mm(straight.sample.pose, T_opt_tool), 1e-9);
+  EXPECT_LT(rotation_distance_rad(straight.sample.pose, T_opt_tool), 1e-9);
 }
 
 }  // namespace

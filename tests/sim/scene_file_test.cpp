@@ -673,6 +673,41 @@ const Mutation kMutations[] = {
     {"EmRateZero", "rate_hz = 144", "rate_hz = 0", "rate_hz", "em.rate_hz: must be > 0, got 0", kInvalid},
     {"FreehandPairsNotABool", "leds = \"reference4\"", "leds = \"reference4\"\nfreehand_pairs = 1", "freehand_pairs",
      "tools[1].freehand_pairs: expected true or false, got integer 1", kParse},
+    // -- the devices' imperfections
+    {"NoiseTailDofTwo", "rate_hz = 144", "rate_hz = 144\nnoise_tail_dof = 2", "noise_tail_dof",
+     "em.noise_tail_dof: must be 0 (Gaussian) or > 2 (a Student-t with a finite sigma), got 2", kInvalid},
+    {"NoiseTailDofNegative", "rate_hz = 144", "rate_hz = 144\nnoise_tail_dof = -4", "noise_tail_dof",
+     "em.noise_tail_dof: must be >= 0, got -4", kInvalid},
+    {"BurstRateNegative", "rate_hz = 144", "rate_hz = 144\nburst_rate_per_min = -1", "burst_rate_per_min",
+     "em.burst_rate_per_min: must be >= 0, got -1", kInvalid},
+    {"BurstDurationZero", "rate_hz = 144", "rate_hz = 144\nburst_duration_s = 0", "burst_duration_s",
+     "em.burst_duration_s: must be > 0, got 0", kInvalid},
+    {"BurstFactorBelowOne", "rate_hz = 144", "rate_hz = 144\nburst_noise_factor = 0.5", "burst_noise_factor",
+     "em.burst_noise_factor: must be >= 1, got 0.5", kInvalid},
+    {"EmJitterNegative", "rate_hz = 144", "rate_hz = 144\nlatency_jitter_s = -0.001", "latency_jitter_s",
+     "em.latency_jitter_s: must be >= 0, got -0.001", kInvalid},
+    {"GainDriftTooLarge", "rate_hz = 144", "rate_hz = 144\ngain_drift_per_hour = [0, 0, -12]", "gain_drift_per_hour",
+     "em.gain_drift_per_hour: must be small enough that every coil gain 1 + coil_gain_error + drift * t / 3600 s stays "
+     "positive up to duration_s = 320 s (coil 2 reaches -0.0646667), got [0, 0, -12]",
+     kInvalid},
+    {"GainDriftOfTwo", "rate_hz = 144", "rate_hz = 144\ngain_drift_per_hour = [0, 0]", "gain_drift_per_hour",
+     "em.gain_drift_per_hour: expected 3 numbers, got 2", kParse},
+    {"OpticalJitterNegative", "latency_s = 0.020", "latency_s = 0.020\nlatency_jitter_s = -1", "latency_jitter_s",
+     "optical.latency_jitter_s: must be >= 0, got -1", kInvalid},
+    {"StatedLatencyNegative", "latency_s = 0.020", "latency_s = 0.020\nstated_latency_s = -0.02", "stated_latency_s",
+     "optical.stated_latency_s: must be >= 0, got -0.02", kInvalid},
+    {"StatedLatencyOnTheEm", "rate_hz = 144", "rate_hz = 144\nstated_latency_s = 0.01", "stated_latency_s",
+     "em.stated_latency_s: unknown key", kParse},
+    {"LedDisplacementCount", "leds = \"stylus16\"", "leds = \"stylus16\"\nled_displacement_mm = [[0, 0, 1]]",
+     "led_displacement_mm",
+     "tools[0].led_displacement_mm: expected one [x, y, z] per LED: the tool has 16 LEDs, got 1 displacements",
+     kInvalid},
+    {"LedDisplacementNotAnArray", "leds = \"reference4\"", "leds = \"reference4\"\nled_displacement_mm = 1.5",
+     "led_displacement_mm", "tools[1].led_displacement_mm: expected an array of [x, y, z] displacements, one per LED",
+     kParse},
+    {"LedDisplacementInfinite", "leds = \"reference4\"",
+     "leds = \"reference4\"\nled_displacement_mm = [[0, 0, 0], [0, inf, 0], [0, 0, 0], [0, 0, 0]]",
+     "led_displacement_mm", "tools[1].led_displacement_mm[1][1]: must be a finite number, got inf", kInvalid},
     // -- validators of the physics library
     {"OpticalVolumeInverted", "min_depth_mm = 600", "min_depth_mm = 3000", "[optical]",
      "optical: optical tracker max_depth_mm = 2400 must be > min_depth_mm", kInvalid},
@@ -732,6 +767,61 @@ TEST(SceneFile, FreehandPairsIsTrueUnlessATableSaysFalse) {
   ASSERT_TRUE(scene.has_value()) << scene.error().message;
   EXPECT_TRUE(scene->tools[0].freehand_pairs);
   EXPECT_FALSE(scene->tools[1].freehand_pairs);
+}
+
+// ---- the devices' imperfections ----------------------------------------------------------
+
+TEST(SceneFile, WithoutImperfectionKeysTheDevicesArePerfect) {
+  const Result<Scene> scene = parse_scene(kExample, "example.toml");
+  ASSERT_TRUE(scene.has_value()) << scene.error().message;
+  EXPECT_EQ(scene->em.noise_tail_dof, 0.0);
+  EXPECT_EQ(scene->em.burst_rate_per_min, 0.0);
+  EXPECT_EQ(scene->em.latency_jitter_s, 0.0);
+  EXPECT_EQ(scene->em.gain_drift_per_hour, Eigen::Vector3d::Zero());
+  EXPECT_EQ(scene->optical.latency_jitter_s, 0.0);
+  EXPECT_FALSE(scene->optical.stated_latency_s.has_value());
+  EXPECT_EQ(scene->optical.stated_latency(), scene->optical.latency_s);
+  for (const ToolSpec& tool : scene->tools) {
+    if (!tool.optical) continue;
+    for (const Eigen::Vector3d& d : tool.optical->led_displacement_mm()) EXPECT_EQ(d, Eigen::Vector3d::Zero());
+  }
+}
+
+TEST(SceneFile, ImperfectionKeysAreRead) {
+  std::string text = mutate(kExample, "rate_hz = 144",
+                            "rate_hz = 144\nnoise_tail_dof = 4.5\nburst_rate_per_min = 0.8\nburst_duration_s = 1.2\n"
+                            "burst_noise_factor = 12\nlatency_jitter_s = 0.004\n"
+                            "gain_drift_per_hour = [0.002, -0.001, 0.0005]");
+  text = mutate(text, "latency_s = 0.020", "latency_s = 0.024\nlatency_jitter_s = 0.002\nstated_latency_s = 0.020");
+  text = mutate(text, "leds = \"reference4\"",
+                "leds = \"reference4\"\nled_displacement_mm = [[0, 0, 0], [0.5, -0.25, 1], [0, 0, 0], [0, 0, 0]]");
+  const Result<Scene> scene = parse_scene(text, "imperfect.toml");
+  ASSERT_TRUE(scene.has_value()) << scene.error().message;
+  EXPECT_EQ(scene->em.noise_tail_dof, 4.5);
+  EXPECT_EQ(scene->em.burst_rate_per_min, 0.8);
+  EXPECT_EQ(scene->em.burst_duration_s, 1.2);
+  EXPECT_EQ(scene->em.burst_noise_factor, 12.0);
+  EXPECT_EQ(scene->em.latency_jitter_s, 0.004);
+  EXPECT_EQ(scene->em.gain_drift_per_hour, Eigen::Vector3d(0.002, -0.001, 0.0005));
+  EXPECT_EQ(scene->optical.latency_s, 0.024);
+  EXPECT_EQ(scene->optical.latency_jitter_s, 0.002);
+  ASSERT_TRUE(scene->optical.stated_latency_s.has_value());
+  EXPECT_EQ(scene->optical.stated_latency(), 0.020);
+  const ToolSpec& plate = scene->tools[1];
+  ASSERT_TRUE(plate.optical.has_value());
+  EXPECT_EQ(plate.optical->led_displacement_mm()[1], Eigen::Vector3d(0.5, -0.25, 1.0));
+  EXPECT_EQ(plate.optical->led_displacement_mm()[0], Eigen::Vector3d::Zero());
+  // The fitted geometry stays the design one; only where the LED is changes.
+  EXPECT_EQ(plate.optical->p_leds_in_tool()[1], make_reference_tool().p_leds_in_tool()[1]);
+  EXPECT_EQ(plate.optical->p_led_actual_in_tool(1), Eigen::Vector3d(70.5, -0.25, 1.0));
+}
+
+TEST(SceneFileErrors, LedDisplacementOfAToolWithoutLedsIsRefused) {
+  const std::string text =
+      mutate(mutate(kExample, "leds = \"reference4\"", "leds = \"none\"\nled_displacement_mm = []"),
+             "led_half_angle_deg = 65\n", "");
+  expect_error(text, ErrorCode::InvalidArgument,
+               "tools[1].led_displacement_mm: has no meaning for a tool without LEDs");
 }
 
 TEST(SceneFileErrors, UntrackableToolSaysWhy) {

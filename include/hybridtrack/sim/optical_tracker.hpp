@@ -21,6 +21,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <random>
 #include <span>
 
@@ -65,6 +66,17 @@ class OpticalTool {
   /// The tool's reported point (stylus tip) in the tool frame (mm).
   [[nodiscard]] const Eigen::Vector3d& p_tip_in_tool() const { return p_tip_; }
 
+  /// The same tool with a bent marker: LED i actually sits at p_leds_in_tool()[i] +
+  /// `d_leds_in_tool_mm`[i] (tool frame, mm), while the tracker still fits the design
+  /// geometry `p_leds_in_tool()`. One displacement per LED (zero for a straight one). Fails
+  /// (InvalidArgument) on a count other than `led_count()` or a NaN/Inf entry, naming it.
+  [[nodiscard]] Result<OpticalTool> with_led_displacement(std::span<const Eigen::Vector3d> d_leds_in_tool_mm) const;
+  /// How far each LED actually sits from its design position (tool frame, mm),
+  /// `led_count()` of them; all zero unless `with_led_displacement` bent the marker.
+  [[nodiscard]] std::span<const Eigen::Vector3d> led_displacement_mm() const { return {d_led_.data(), count_}; }
+  /// Where LED `i` actually is (design position plus displacement; tool frame, mm).
+  [[nodiscard]] Eigen::Vector3d p_led_actual_in_tool(std::size_t i) const { return p_led_[i] + d_led_[i]; }
+
  private:
   OpticalTool() = default;
 
@@ -72,6 +84,7 @@ class OpticalTool {
   std::size_t count_ = 0;
   std::array<Eigen::Vector3d, kMaxLedsPerTool> p_led_{};
   std::array<Eigen::Vector3d, kMaxLedsPerTool> n_led_{};
+  std::array<Eigen::Vector3d, kMaxLedsPerTool> d_led_{};  ///< actual minus design LED position (mm)
   double half_angle_rad_ = 0.0;
   Eigen::Vector3d p_tip_ = Eigen::Vector3d::Zero();
 };
@@ -116,6 +129,16 @@ struct OpticalTrackerConfig {
   double frame_overhead_s = 0.0;  ///< fixed time per frame besides the LED slots (s)
   double latency_s = 0.020;       ///< host receive time minus true measurement time (s, >= 0)
   double clock_offset_s = 0.0;    ///< device clock minus true time (s, any sign)
+  /// Random extra delay of each frame's host receive time, uniform in [0, latency_jitter_s)
+  /// (s, >= 0; mean latency_jitter_s / 2; see `draw_host_delay_s`).
+  double latency_jitter_s = 0.0;
+  /// The latency the device's documentation states, which a user would configure (s, >= 0);
+  /// unset: latency_s. Never used by the simulation: it is what a user is told, and
+  /// `latency_s` is the truth.
+  std::optional<double> stated_latency_s;
+
+  /// `stated_latency_s`, or `latency_s` when it is unset (s).
+  [[nodiscard]] double stated_latency() const { return stated_latency_s.value_or(latency_s); }
 };
 
 /// One simulated measurement of one tool.
@@ -139,7 +162,8 @@ class OpticalTracker {
  public:
   /// Validates `config`: finite values, baseline > 0, 0 < min_depth < max_depth, volume
   /// half-angles in (0, pi/2), noise >= 0, led_slot_s > 0, frame_overhead_s >= 0,
-  /// latency_s >= 0. Fails with InvalidArgument naming the field.
+  /// latency_s >= 0, latency_jitter_s >= 0, stated_latency_s >= 0 when set. Fails with
+  /// InvalidArgument naming the field.
   [[nodiscard]] static Result<OpticalTracker> create(const OpticalTrackerConfig& config = {});
 
   /// The configuration in use.
@@ -165,15 +189,23 @@ class OpticalTracker {
   [[nodiscard]] double depth_sigma_mm(double range_mm) const;
 
   /// Measures `tool` at its true pose `T_opt_tool_true` at true time `t_true_s` (for a
-  /// strobed tool: the middle of its firing sequence), with `occluders` in opt. Adds
-  /// noise to each visible LED, fits T_opt_tool to them; fewer than kMinVisibleLeds
-  /// visible LEDs, or collinear ones, give status Missing (never Ok).
+  /// strobed tool: the middle of its firing sequence), with `occluders` in opt. Sees each
+  /// LED where it actually is (`OpticalTool::p_led_actual_in_tool`: a bent marker's LEDs
+  /// are off their design positions), adds noise to each visible LED and fits T_opt_tool
+  /// to them with the DESIGN geometry, as a real tracker does: a bent marker biases the
+  /// pose by an amount that depends on which LEDs are seen. Fewer than kMinVisibleLeds
+  /// visible LEDs, or collinear ones, give status Missing (never Ok). The host time is
+  /// t_true + latency_s (no jitter: `SimulatedWorld` adds one draw per frame).
   [[nodiscard]] OpticalMeasurement measure(const OpticalTool& tool, const Pose& T_opt_tool_true, double t_true_s,
                                            std::span<const Occluder> occluders, std::mt19937_64& rng) const;
 
   /// Times stamped on a measurement taken at true time `t_true_s`: device_s = t_true +
   /// clock_offset_s, host_s = t_true + latency_s (s).
   [[nodiscard]] Timestamps timestamps(double t_true_s) const;
+
+  /// The host receive delay of one frame (s): latency_s plus a draw uniform in
+  /// [0, latency_jitter_s) from `rng`; exactly latency_s, drawing nothing, without jitter.
+  [[nodiscard]] double draw_host_delay_s(std::mt19937_64& rng) const;
 
   /// Duration of one firing cycle for tools with `led_counts_per_tool` LEDs (s):
   /// frame_overhead_s + led_slot_s * sum of the counts.

@@ -71,6 +71,24 @@ struct EmDeviceSpec {
   double max_range_mm = 760.0;                 ///< beyond this the device reports OutOfVolume
   double latency_s = 0.010;                    ///< host receive time minus true time (s)
   double clock_offset_s = 0.0;                 ///< device clock minus true time (s)
+
+  // Imperfections of a real device (all off by default: a scene without them is simulated
+  // exactly as before). None reaches the device's output except through its readings.
+
+  /// Tail of the field noise: 0 Gaussian; nu > 2 a Student-t with nu degrees of freedom
+  /// scaled to the same sigma (`add_field_noise`).
+  double noise_tail_dof = 0.0;
+  /// Interference bursts (e.g. electrocautery): a Poisson process of burst starts at this
+  /// rate (per minute, >= 0; 0: none) over [0, duration_s], drawn from the scene seed.
+  double burst_rate_per_min = 0.0;
+  double burst_duration_s = 1.0;     ///< length of each burst (s, > 0); overlapping bursts merge
+  double burst_noise_factor = 10.0;  ///< field-noise sigma multiplier during a burst (>= 1)
+  /// Random extra delay of each cycle's host receive time, uniform in [0, latency_jitter_s)
+  /// (s, >= 0; mean latency_jitter_s / 2), host times kept non-decreasing.
+  double latency_jitter_s = 0.0;
+  /// Slow drift of the coil gains (per hour, per coil): the gain error at true time t is
+  /// coil_gain_error + gain_drift_per_hour * t / 3600 s.
+  Eigen::Vector3d gain_drift_per_hour = Eigen::Vector3d::Zero();
 };
 
 /// A scripted moment worth marking in the outputs ("rod near sensors", "table tilt").
