@@ -133,6 +133,7 @@ Result<Trajectory> instrument_path(double end_s, Draw& draw, std::vector<SceneEv
   const int visits = draw.integer(0, 3);
   // The visits' start times, in order, within the navigation.
   std::vector<double> starts;
+  starts.reserve(static_cast<std::size_t>(visits));
   for (int k = 0; k < visits; ++k) starts.push_back(draw.uniform(kNavigationStartS + 10.0, end_s - 50.0));
   std::sort(starts.begin(), starts.end());
   for (const double t : starts) {
