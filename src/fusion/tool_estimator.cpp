@@ -92,19 +92,23 @@ void ToolEstimator::on_optical(double t_s, const Pose& T, TrackingStatus status,
   optical_sigma_mm_ = sigma_mm;
 
   observe_bias(t_s, T, sigma_mm);
+  // How far the filter's prediction from the last optical frame misses this one, beyond the
+  // noise of both; a pose served between frames may miss as much (scaled by age^2). Taken
+  // only when the frame is fused: a restart leaves the old track behind.
+  double miss_now = 0.0;
   if (filter_.initialised() && t_s > last_optical_fused_s_) {
-    // How far the filter's prediction from the last optical frame missed this one, beyond
-    // the noise of both; a pose served between frames may miss as much (scaled by age^2).
     const double horizon = t_s - last_optical_fused_s_;
     const double miss = (filter_.pose_at(t_s).translation() - T.translation()).norm() -
                         options_.bound_sigmas * std::hypot(sigma_mm, filter_.position_sigma_mm(t_s));
-    const double decayed = prediction_miss_mm_s2_ * std::exp(-(t_s - prediction_miss_t_s_) / options_.prediction_memory_s);
-    const double now = miss > 0.0 && horizon > 0.0 ? miss / (horizon * horizon) : 0.0;
-    if (now >= decayed) {
-      prediction_miss_mm_s2_ = now;
-      prediction_miss_t_s_ = t_s;
-    }
+    if (miss > 0.0 && horizon > 0.0) miss_now = miss / (horizon * horizon);
   }
+  const auto note_miss = [&] {
+    const double decayed =
+        prediction_miss_mm_s2_ * std::exp(-(t_s - prediction_miss_t_s_) / options_.prediction_memory_s);
+    if (!(miss_now >= decayed)) return;
+    prediction_miss_mm_s2_ = miss_now;
+    prediction_miss_t_s_ = t_s;
+  };
   if (!filter_.initialised()) {
     restart_filter(t_s, T, sigma_mm, options_.optical_sigma_rad);
   } else {
@@ -116,6 +120,7 @@ void ToolEstimator::on_optical(double t_s, const Pose& T, TrackingStatus status,
     if (test.nis > options_.gate_nis) {
       restart_filter(t_s, T, sigma_mm, options_.optical_sigma_rad);  // the optics are the reference
     } else {
+      note_miss();
       (void)filter_.update(t_s, T, sigma_mm, options_.optical_sigma_rad);
     }
   }

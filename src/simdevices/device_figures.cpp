@@ -17,7 +17,7 @@
 
 namespace hybridtrack::simdevices {
 
-double stated_optical_latency_s(const sim::Scene& scene) { return scene.optical.latency_s; }
+double stated_optical_latency_s(const sim::Scene& scene) { return scene.optical.stated_latency(); }
 
 Result<SimDeviceSamples> sim_device_samples(const sim::Scene& scene, double until_s) {
   auto world = sim::SimulatedWorld::create(scene);

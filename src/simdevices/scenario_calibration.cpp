@@ -6,7 +6,10 @@
 #include <cmath>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
+#include <map>
+#include <set>
 #include <string>
+#include <tuple>
 #include <system_error>
 #include <utility>
 
@@ -66,8 +69,11 @@ std::string sim_device(const sim::Scene& scene) {
 /// The calibration session's pairs file in the run folder.
 constexpr const char* kSessionPairsFileName = "session-pairs.csv";
 
-/// A dwell needs this many records before the dwells alone make the calibration.
+/// The dwells alone make the calibration with this many records in this many cubes of
+/// kDwellCubeMm (the cross-validation's folds need cubes).
 constexpr std::size_t kMinDwellPairs = 12;
+constexpr std::size_t kMinDwellCubes = 8;
+constexpr double kDwellCubeMm = 50.0;
 
 struct SessionPairs {
   io::CalibrationPairs pairs;
@@ -97,9 +103,23 @@ Result<SessionPairs> session_pairs(const SimDeviceSamples& samples, const SimDev
     calibrated.calibrated_tools.push_back(t.name);
     for (const ToolSensor& s : t.sensors) calibrated.T_tool_sensor[t.name + "/" + s.name] = s.T_tool_sensor;
   }
+  // A tool counts with 3 dwells or more (as hand-eye calibration needs): one parked once
+  // (paper-lab's plate, its sensors on steel) is no calibration of the room.
+  std::map<std::string, std::size_t> dwells_of;
+  for (const session::DwellRecord& r : collector->records()) ++dwells_of[r.tool + "/" + r.sensor];
+  for (const auto& [sensor, n] : dwells_of) {
+    if (n < 3) calibrated.T_tool_sensor.erase(sensor);
+  }
   std::vector<std::size_t> record;
   out.pairs = session::dwell_calibration_pairs(collector->records(), calibrated, &record);
-  if (out.pairs.size() >= kMinDwellPairs) {
+  // Dwells make the calibration when there are enough and they spread over the room (a
+  // breathing reference comes to rest again and again at one spot).
+  std::set<std::tuple<int, int, int>> cubes;
+  for (const Eigen::Vector3d& p : out.pairs.p_opt) {
+    cubes.insert({static_cast<int>(std::floor(p.x() / kDwellCubeMm)), static_cast<int>(std::floor(p.y() / kDwellCubeMm)),
+                  static_cast<int>(std::floor(p.z() / kDwellCubeMm))});
+  }
+  if (out.pairs.size() >= kMinDwellPairs && cubes.size() >= kMinDwellCubes) {
     for (const std::size_t r : record) out.t_s.push_back(collector->records()[r].t_end_s);
     out.how = fmt::format("calibration pairs: {} dwells found in the devices' samples", out.pairs.size());
     return out;
@@ -109,13 +129,19 @@ Result<SessionPairs> session_pairs(const SimDeviceSamples& samples, const SimDev
   freehand.em_latency_s = figures.em.latency_s.value;
   out.pairs = session::freehand_pairs(samples.optical, samples.em, samples.tools, freehand);
   for (const std::size_t i : out.pairs.line) out.t_s.push_back(samples.em[i].time.host_s);
-  if (out.pairs.size() == 0) {
-    return fail(ErrorCode::NotFound, "the calibration run has no pairs (no dwells and no slow free-hand motion of a "
-                                     "tool with a marker and EM sensors)");
+  if (out.pairs.size() < 3) {
+    return fail(ErrorCode::NotFound,
+                fmt::format("the calibration run has no pairs to fit: {} of slow free-hand motion of a tool with a "
+                            "marker and EM sensors and too few dwells (3 pairs needed)",
+                            out.pairs.size()));
   }
-  out.how = fmt::format("calibration pairs: {} of slow free-hand motion (below {:.0f} mm/s, {:.0f} mm apart; {} dwells "
-                        "were too few)",
-                        out.pairs.size(), freehand.max_speed_mm_s, freehand.min_spacing_mm,
+  std::map<std::string, std::size_t> per_sensor;
+  for (const std::string& n : out.pairs.sensor) ++per_sensor[n];
+  std::string counts;
+  for (const auto& [n, k] : per_sensor) counts += fmt::format("{}{} {}", counts.empty() ? "" : ", ", n, k);
+  out.how = fmt::format("calibration pairs ({}): {} of slow free-hand motion (below {:.0f} mm/s, {:.0f} mm apart; {} dwells "
+                        "were too few or too close together)",
+                        counts, out.pairs.size(), freehand.max_speed_mm_s, freehand.min_spacing_mm,
                         collector->records().size());
   return out;
 }
@@ -257,7 +283,9 @@ Result<ScenarioCalibration> calibrate_scenario(const sim::Scene& scene, const Sc
   figures.notes.push_back(pairs->how);
 
   auto fitted = field::calibrate(pairs->pairs, options.calibrate);
-  if (!fitted) return std::unexpected(fitted.error().with_context(fmt::format("{}: calibration", name)));
+  if (!fitted) {
+    return std::unexpected(fitted.error().with_context(fmt::format("{}: calibration ({})", name, pairs->how)));
+  }
   if (!fitted->usable()) {
     return fail(ErrorCode::Degenerate, fmt::format("{}: calibration: {}", name, fitted->degeneracy()));
   }

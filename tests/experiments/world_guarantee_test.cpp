@@ -208,7 +208,7 @@ TEST(WorldsMerge, RefusesOverlappingWorldsAndDifferentSettings) {
               HasSubstr("b.json: duration_s 600 differs from a.json's 130"));
   EXPECT_THAT(mismatch([](WorldsSettings& s) { s.claim_mm = 1.0; }), HasSubstr("claim_mm 1 differs"));
   EXPECT_THAT(mismatch([](WorldsSettings& s) { s.bound_margin_mm = 0.5; }), HasSubstr("bound_margin_mm 0.5"));
-  EXPECT_THAT(mismatch([](WorldsSettings& s) { s.generator_version += 1; }), HasSubstr("generator_version 2 differs"));
+  EXPECT_THAT(mismatch([](WorldsSettings& s) { s.generator_version += 1; }), HasSubstr("generator_version " + std::to_string(sim::kWorldGeneratorVersion + 1) + " differs"));
   EXPECT_THAT(mismatch([](WorldsSettings& s) { s.calibration = "file cal.json"; }),
               HasSubstr("calibration 'file cal.json' differs"));
   EXPECT_THAT(mismatch([](WorldsSettings& s) { s.modes = {fusion::FusionMode::Fused}; }), HasSubstr("modes fused"));

@@ -76,8 +76,16 @@ TEST_F(ScenarioCalibrationTest, FitsAUsableCalibrationCloseToTheTrueRegistration
   // The steel instrument is brought in before 200 s; nothing changes during the sweep.
   EXPECT_GT(result->first_change_s, kShortRunS);
   EXPECT_LE(result->first_change_s, 200.0);
-  // or-case has no dwells: the free-hand pairs are used.
-  EXPECT_EQ(result->pairs_file, (o.run_dir / "freehand.csv").string());
+  // The session's own pairs, made from the devices' samples (or-case has no dwells: slow
+  // free-hand motion), and the devices' figures measured on the same run.
+  EXPECT_EQ(result->pairs_file, (o.run_dir / "session-pairs.csv").string());
+  ASSERT_TRUE(cal.em_figures && cal.optical_figures);
+  EXPECT_TRUE(cal.em_figures->em_jitter.measured);
+  EXPECT_TRUE(cal.em_figures->latency_s.measured);
+  EXPECT_NEAR(cal.em_figures->latency_s.value, scene_.em.latency_s, 0.003) << "refined by the registration";
+  EXPECT_FALSE(cal.optical_figures->latency_s.measured) << "the optical latency is the stated one";
+  EXPECT_TRUE(cal.bound_coverage.measured);
+  EXPECT_GE(cal.bound_coverage.extra_mm, 0.0);
   EXPECT_EQ(cal.source, result->pairs_file);
   EXPECT_FALSE(result->from_cache);
   EXPECT_TRUE(std::filesystem::exists(o.run_dir / "em.csv"));
@@ -93,14 +101,29 @@ TEST_F(ScenarioCalibrationTest, FitsAUsableCalibrationCloseToTheTrueRegistration
 }
 
 TEST_F(ScenarioCalibrationTest, DefaultRunEndsAtTheFirstChangeCappedAtTheSceneDuration) {
-  // Cut the scene before anything changes: the run is the whole (shortened) scene.
+  // A scene that states no calibration period, cut before anything changes: the run is the
+  // whole (shortened) scene.
   scene_.duration_s = 15.0;
+  scene_.calibration_until_s.reset();
   ScenarioCalibrationOptions o = options("run");
   o.calibrate_until_s.reset();
   auto result = calibrate_scenario(scene_, o);
   ASSERT_TRUE(result) << result.error().message;
   EXPECT_EQ(result->calibrated_until_s, 15.0);
   EXPECT_TRUE(std::isinf(result->first_change_s)) << result->first_change_s;
+}
+
+TEST_F(ScenarioCalibrationTest, AStatedCalibrationPeriodIsTheRun) {
+  // or-case states its calibration period (the sweep and the navigation before the
+  // instrument comes); the run ends there, not where the simulator sees the room change.
+  ASSERT_TRUE(scene_.calibration_until_s.has_value());
+  EXPECT_EQ(*scene_.calibration_until_s, 198.0);
+  scene_.calibration_until_s = 20.0;
+  ScenarioCalibrationOptions o = options("run");
+  o.calibrate_until_s.reset();
+  auto result = calibrate_scenario(scene_, o);
+  ASSERT_TRUE(result) << result.error().message;
+  EXPECT_EQ(result->calibrated_until_s, 20.0);
 }
 
 TEST_F(ScenarioCalibrationTest, BadRunsAreRefusedNamingTheScenario) {
@@ -131,7 +154,8 @@ TEST_F(ScenarioCalibrationTest, FitErrorNamesTheScenario) {
   // The free-hand sweep is too sparse for a 50 mm lattice: trilinear refuses it.
   auto r = calibrate_scenario(scene_, options("run", "trilinear"));
   ASSERT_FALSE(r);
-  EXPECT_NE(r.error().message.find("or-case: calibration: trilinear fit"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("or-case: calibration ("), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("): trilinear fit"), std::string::npos) << r.error().message;
 }
 
 TEST_F(ScenarioCalibrationTest, RunWithoutPairsIsNotFound) {
@@ -143,6 +167,7 @@ TEST_F(ScenarioCalibrationTest, RunWithoutPairsIsNotFound) {
   EXPECT_EQ(r.error().code, ErrorCode::NotFound) << r.error().message;
   EXPECT_NE(r.error().message.find("or-case"), std::string::npos) << r.error().message;
   EXPECT_NE(r.error().message.find("has no pairs"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("slow free-hand motion"), std::string::npos) << r.error().message;
 }
 
 TEST_F(ScenarioCalibrationTest, CacheKeyCoversEveryInput) {
@@ -179,7 +204,7 @@ TEST_F(ScenarioCalibrationTest, CacheKeyCoversEveryInput) {
       {"support_cell_mm", [](auto& o) { o.calibrate.support_cell_mm = 20.0; }},
       {"volume_margin_mm", [](auto& o) { o.calibrate.volume_margin_mm = 5.0000001; }},
       {"out_of_volume", [](auto& o) { o.calibrate.out_of_volume = field::OutOfVolumePolicy::Drop; }},
-      {"robust", [](auto& o) { o.calibrate.robust = true; }},
+      {"robust", [](auto& o) { o.calibrate.robust = false; }},
       {"orientation", [](auto& o) { o.calibrate.orientation = false; }},
       {"calibrate_until_s", [](auto& o) { o.calibrate_until_s = 20.5; }},
       {"calibrate_until_s unset", [](auto& o) { o.calibrate_until_s.reset(); }},

@@ -1,10 +1,14 @@
 #pragma once
 /// The start-up calibration of a simulated scenario, as `hybridtrack detect --scenario`,
-/// `hybridtrack run` and `hybridtrack bench guarantee` do it: the scene is simulated from
-/// t = 0 up to the first change of its environment (a distorter moves, the table tilts),
-/// the calibration pairs of that run are read (pairs.csv of the dwells, else freehand.csv
-/// of slow free-hand motion) and an EM-to-optical calibration is fitted to them
-/// (`field::calibrate`: registration, paper eq. 1, and a static field model, eqs. 2-3).
+/// `hybridtrack run` and `hybridtrack bench guarantee` do it: a calibration session on the
+/// simulated devices. The scene is simulated from t = 0 over the calibration period it
+/// states (`Scene::calibration_until_s`; a scene that states none: up to the first change
+/// of its environment), and only what a host receives is used: the dwells the collector
+/// finds (tools with 3 or more) or else slow free-hand motion paired on the measured
+/// latencies (`session::freehand_pairs`), fitted robustly (`field::calibrate`: registration,
+/// paper eq. 1, and a static field model, eqs. 2-3); the devices' figures
+/// (`measure_sim_device_figures`, `refine_em_latency`) and the bound's coverage
+/// (`session::measure_bound_coverage`) go into the calibration as a real session's would.
 ///
 /// The cache keeps fitted calibrations by a hash of everything that determines them (the
 /// scene's text and seed, the fit options, the run length), so a second start-up with the
@@ -31,12 +35,12 @@ inline constexpr double kMinCalibrationRunS = 1.0;
 
 /// Version of the cache layout and of what a key covers; part of every key, so raising it
 /// turns every older entry into a miss.
-inline constexpr int kCalibrationCacheVersion = 7;  // 3: pairs and device figures from the devices' samples
+inline constexpr int kCalibrationCacheVersion = 9;  // 3: pairs and device figures from the devices' samples
 
 /// Settings of `calibrate_scenario`.
 struct ScenarioCalibrationOptions {
   /// The fit: method, cross-validation, volume margin, ...; robust by default, because a
-  /// session calibrates with every tool it sees and one held on steel must not pull the fit.
+  /// session calibrates with every tool it sees and a few bad dwells must not pull the fit.
   field::CalibrateOptions calibrate = [] {
     field::CalibrateOptions c;
     c.robust = true;
