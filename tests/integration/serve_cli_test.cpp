@@ -243,13 +243,14 @@ TEST_F(ServeCli, ARepeatedReplaySoaksThePipelineWithoutGrowingMemory) {
   EXPECT_LT(s["max_position_difference_mm"].get<double>(), 1e-6) << s.dump();
   // Every pass serves the recording's pose sets. After the jump back to the start (a second
   // without samples, the stylus elsewhere) the EM-optical residual has changed: the engine
-  // flags registration drift and the stylus is UNCERTAIN for a second or two, so passes 2-5
-  // have a lower Ok share than the first, and the same share as each other.
+  // flags registration drift and the stylus is UNCERTAIN for a few seconds (3.4 s of the
+  // 20 s measured, since the calibration is measured from the devices' samples), so passes
+  // 2-5 have a lower Ok share than the first, and the same share as each other.
   EXPECT_EQ(s["served_sets"].get<int>(), 5 * s["recorded_sets"].get<int>()) << s.dump();
   for (const char* tool : {"Stylus", "Reference"}) {
     const auto& shares = s["tools"][tool]["ok_share_per_pass"];
     ASSERT_EQ(shares.size(), 5u) << s.dump();
-    EXPECT_GT(shares[1].get<double>(), shares[0].get<double>() - 0.12) << tool;
+    EXPECT_GT(shares[1].get<double>(), shares[0].get<double>() - 0.2) << tool;
     for (std::size_t p = 2; p < 5; ++p) {
       EXPECT_NEAR(shares[p].get<double>(), shares[1].get<double>(), 0.005) << tool << " pass " << p + 1;
     }
