@@ -440,8 +440,10 @@ std::string plus_name(bool em, int channel) {
 /// otherwise equal runs), so it replays slower.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 constexpr const char* kSessionSpeed = "6";
+constexpr bool kSanitized = true;
 #else
 constexpr const char* kSessionSpeed = "20";
+constexpr bool kSanitized = false;
 #endif
 
 // A PLUS sequence file with both trackers' transforms on one clock, as PlusServer records a
@@ -505,7 +507,11 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
   for (const char* role : {"optical", "em"}) {
     EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
   }
-  // The same tracking: each tool's Ok share as from the device files.
+  // The same tracking: each tool's Ok share as from the device files. Not under a sanitizer:
+  // there the pipeline drops samples even at 6x when other tests run beside it (TSan: 93.5 %
+  // against 100 % Ok in one of two otherwise equal runs), so the shares say more about the
+  // scheduler than about the file; the sample counts above are compared in every build.
+  if (kSanitized) GTEST_SKIP() << "Ok shares under a sanitizer depend on the scheduler";
   for (const char* tool : {"Reference", "Stylus"}) {
     const double plus = summaries[0]["tools"][tool]["ok_share"].get<double>();
     const double csv = summaries[1]["tools"][tool]["ok_share"].get<double>();
