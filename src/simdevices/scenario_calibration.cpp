@@ -225,21 +225,6 @@ Result<void> write_cache_entry(const std::filesystem::path& entry, const std::st
 
 }  // namespace
 
-Result<io::CalibrationPairs> read_run_pairs(const std::filesystem::path& run_dir, std::string& used) {
-  for (const char* name : {"pairs.csv", "freehand.csv"}) {
-    const std::filesystem::path path = run_dir / name;
-    if (!std::filesystem::exists(path)) continue;
-    auto table = io::CsvTable::read(path);
-    if (!table) return std::unexpected(table.error());
-    if (table->row_count() == 0) continue;
-    used = path.string();
-    return io::calibration_pairs_from_table(*table);
-  }
-  return fail(ErrorCode::NotFound, fmt::format("{}: the calibration run has no pairs (no dwells and no slow "
-                                               "free-hand motion of a tool with LEDs and EM sensors)",
-                                               run_dir.string()));
-}
-
 Result<ScenarioCalibration> calibrate_scenario(const sim::Scene& scene, const ScenarioCalibrationOptions& options) {
   const std::string& name = scene.name;
   if (options.run_dir.empty()) {

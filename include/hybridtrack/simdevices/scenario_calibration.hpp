@@ -74,16 +74,9 @@ struct ScenarioCalibration {
   std::string cache_error;
 };
 
-/// The calibration pairs of a simulation run in `run_dir`: pairs.csv (dwells, the paper's
-/// protocol) when it has rows, else freehand.csv (slow motion). Not both: the free-hand rows
-/// include tools parked far outside the working volume, which would stretch the calibrated
-/// volume there. `used` is set to the file read. Fails with the file's error, or NotFound
-/// naming the folder when neither file has rows.
-[[nodiscard]] Result<io::CalibrationPairs> read_run_pairs(const std::filesystem::path& run_dir, std::string& used);
-
 /// Simulates `scene` with its own seed from t = 0 to the calibration run's end (see
 /// `ScenarioCalibrationOptions::calibrate_until_s`) into options.run_dir and fits a
-/// calibration to the run's pairs (`read_run_pairs`, `field::calibrate`). Fails, naming the
+/// calibration to the session's pairs (`field::calibrate`). Fails, naming the
 /// scenario, with InvalidArgument on an empty run_dir, a calibrate_until_s that is not
 /// finite, or a run of kMinCalibrationRunS or less ("a calibration run of 0.50 s is too
 /// short ..."); with the simulator's error (a scene that cannot be simulated, a file that
