@@ -37,6 +37,7 @@
 #include "hybridtrack/session/calibration_steps.hpp"
 #include "hybridtrack/session/device_session.hpp"
 #include "hybridtrack/session/dwell_records_csv.hpp"
+#include "hybridtrack/session/receive_jitter.hpp"
 #include "derived_config.hpp"
 #include "json_output.hpp"
 
@@ -107,6 +108,10 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   const std::string optical_kind = meta["devices"]["optical"].value("kind", "");
   const nlohmann::json& optical_latency_json = meta["devices"]["optical"]["latency_s"];
   const double optical_latency_s = optical_latency_json.is_number() ? optical_latency_json.get<double>() : 0.0;
+  const nlohmann::json optical_latency_sd_json = meta["devices"]["optical"].value("latency_sd_s", nlohmann::json());
+  const double optical_latency_sd_s = optical_latency_sd_json.is_number() && optical_latency_sd_json.get<double>() >= 0.0
+                                          ? optical_latency_sd_json.get<double>()
+                                          : std::numeric_limits<double>::quiet_NaN();
   fmt::print("calibrate-session {}: {} dwell records of {} tools ({} EM, {} optical)\n", dir.string(), records->size(),
              tools->size(), em_kind, optical_kind);
 
@@ -241,8 +246,7 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   optical.serial = meta["devices"]["optical"].value("serial", "");
   optical.jitter_mm = field::DeviceFigure{summarize(opt_sd).median, std::numeric_limits<double>::quiet_NaN(), true,
                                           opt_sd.size()};
-  optical.latency_s = field::DeviceFigure{optical_latency_s, std::numeric_limits<double>::quiet_NaN(),
-                                          optical_latency_json.is_number(), 0};
+  optical.latency_s = field::DeviceFigure{optical_latency_s, optical_latency_sd_s, optical_latency_json.is_number(), 0};
 
   // EM latency against the optical: the motion between dwells of the sensor that moved most.
   auto optical_samples = io::read_device_csv(dir / "optical.csv", {0, Source::Optical});
@@ -252,6 +256,10 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
     latency = session::em_latency_between_dwells(*optical_samples, *em_samples, sensors);
   } else {
     latency.why_not = !optical_samples ? optical_samples.error().message : em_samples.error().message;
+  }
+  if (optical_samples && em_samples) {
+    optical.receive_jitter_s = session::receive_jitter_s(*optical_samples);
+    em.receive_jitter_s = session::receive_jitter_s(*em_samples);
   }
   const std::optional<registration::ClockAlignmentReport>& best = latency.best;
   if (best) {
@@ -267,6 +275,8 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
     fmt::print("   EM latency: not measured ({}); assumed equal to the optical\n", latency.why_not);
   }
   fmt::print("   optical jitter {:.3f} mm per axis (median of {} dwells)\n", optical.jitter_mm.value, opt_sd.size());
+  fmt::print("   receive jitter {:.2f} ms optical, {:.2f} ms EM (sd, from the frame intervals; nan: too few frames)\n",
+             1000.0 * optical.receive_jitter_s.value, 1000.0 * em.receive_jitter_s.value);
   report["em_jitter"] = {{"sigma_ref_mm", law.sigma_ref_mm},      {"range_ref_mm", law.range_ref_mm},
                          {"exponent", law.exponent},              {"exponent_fitted", jitter->exponent_fitted},
                          {"dwells", jitter->dwells},              {"log_residual_sd", jitter->log_residual_sd},
@@ -275,6 +285,8 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
                             {"sd", finite_or_null(em.latency_s.sd)},
                             {"measured", em.latency_s.measured}};
   report["optical_jitter_mm"] = optical.jitter_mm.value;
+  report["receive_jitter_s"] = {{"optical", finite_or_null(optical.receive_jitter_s.value)},
+                                {"em", finite_or_null(em.receive_jitter_s.value)}};
 
   c.em_device = em_kind;
   c.optical_device = optical_kind;

@@ -262,7 +262,10 @@ int run_collect(const CollectArgs& a) {
   j["tool_files"] = tool_files;
   j["devices"] = {{"optical", {{"kind", session::device_kind(config.optical)},
                                {"latency_s", config.optical.latency_s ? nlohmann::json(*config.optical.latency_s)
-                                                                      : nlohmann::json(nullptr)}}},
+                                                                      : nlohmann::json(nullptr)},
+                               {"latency_sd_s", config.optical.latency_sd_s
+                                                    ? nlohmann::json(*config.optical.latency_sd_s)
+                                                    : nlohmann::json(nullptr)}}},
                   {"em", {{"kind", session::device_kind(config.em)},
                           {"latency_s", config.em.latency_s ? nlohmann::json(*config.em.latency_s) : nlohmann::json(nullptr)}}}};
   // What each device said it is (empty where its protocol does not tell).

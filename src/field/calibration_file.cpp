@@ -121,6 +121,7 @@ json device_figures_json(const std::optional<DeviceFigures>& d) {
               {"serial", d->serial},
               {"latency_s", device_figure_json(d->latency_s)},
               {"jitter_mm", device_figure_json(d->jitter_mm)},
+              {"receive_jitter_s", device_figure_json(d->receive_jitter_s)},
               {"em_jitter", json{{"sigma_ref_mm", e.sigma_ref_mm},
                                  {"range_ref_mm", e.range_ref_mm},
                                  {"exponent", e.exponent},
@@ -155,6 +156,11 @@ Result<std::optional<DeviceFigures>> device_figures_from_json(const json& device
   auto jitter = device_figure_from_json(d, "jitter_mm", path);
   if (!jitter) return std::unexpected(jitter.error());
   out.jitter_mm = *jitter;
+  if (d.contains("receive_jitter_s")) {  // files written before it have none: not measured
+    auto receive = device_figure_from_json(d, "receive_jitter_s", path);
+    if (!receive) return std::unexpected(receive.error());
+    out.receive_jitter_s = *receive;
+  }
   auto law = jf::member(d, "em_jitter", path);
   if (!law) return std::unexpected(law.error());
   const std::string law_path = jf::join(path, "em_jitter");

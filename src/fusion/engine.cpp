@@ -189,15 +189,23 @@ std::span<const ToolPose> FusionEngine::serve() {
     // times the distance too; a tool is only as trustworthy as the reference.
     const std::size_t r = *options_.reference_tool;
     const ToolPose ref = out_[r];
-    const double rot_sigma = estimators_[r].filter().initialised() ? estimators_[r].filter().rotation_sigma_rad(now_s_)
-                                                                    : options_.fusion.optical_sigma_rad;
+    const PoseFilter& ref_filter = estimators_[r].filter();
+    const double rot_sigma =
+        ref_filter.initialised() ? ref_filter.rotation_sigma_rad(now_s_) : options_.fusion.optical_sigma_rad;
+    // The reference's rotation error per mm of lever: its sigma's share and, in fused mode,
+    // how far it turns within the clock's uncertainty.
+    const double rot_bound_rad =
+        options_.fusion.bound_sigmas * rot_sigma +
+        (options_.fusion.mode == FusionMode::Fused && ref_filter.initialised()
+             ? options_.fusion.time_bound_s * ref_filter.state().w_rad_s.norm()
+             : 0.0);
     const Pose T_ref_opt = ref.T_ref_tool.inverse();
     for (std::size_t t = 0; t < tools_.size(); ++t) {
       if (t == r) continue;
       ToolPose& p = out_[t];
       const double lever = (p.T_ref_tool.translation() - ref.T_ref_tool.translation()).norm();
       p.T_ref_tool = T_ref_opt * p.T_ref_tool;
-      p.error_bound_mm += ref.error_bound_mm + options_.fusion.bound_sigmas * rot_sigma * lever;
+      p.error_bound_mm += ref.error_bound_mm + rot_bound_rad * lever;
       p.age_s = std::max(p.age_s, ref.age_s);
       p.flags |= ref.flags & kFlagRegistrationDrift;
       if (ref.status != TrackingStatus::Ok && p.status == TrackingStatus::Ok) p.status = ref.status;

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack::fusion {
 
 EngineOptions default_engine_options(FusionMode mode, const detection::NoiseModel& noise,
@@ -13,6 +15,7 @@ EngineOptions default_engine_options(FusionMode mode, const detection::NoiseMode
   o.detectors.noise = noise;
   if (std::isfinite(calibration.fit.cv_p95_mm)) o.fusion.calibration_allowance_mm = calibration.fit.cv_p95_mm;
   if (calibration.bound_coverage.measured) o.fusion.em_systematic_extra_mm = calibration.bound_coverage.extra_mm;
+  o.fusion.time_bound_s = time_bound_s(calibration);
   if (mode == FusionMode::Arbitration) {
     o.detectors.detectors = 1u << detection::detector_index("pair-distance");
     o.detectors.fixed_threshold_mm = 1.0;
@@ -23,6 +26,19 @@ EngineOptions default_engine_options(FusionMode mode, const detection::NoiseMode
     o.detectors.false_alarm_rate = {share, share, share, share, share};
   }
   return o;
+}
+
+double time_bound_s(const field::Calibration& calibration, std::optional<double> optical_latency_sd_s) {
+  const auto finite_or = [](double v, double fallback) { return std::isfinite(v) ? v : fallback; };
+  const std::optional<field::DeviceFigures>& optical = calibration.optical_figures;
+  const std::optional<field::DeviceFigures>& em = calibration.em_figures;
+  const double sd_optical =
+      optical_latency_sd_s ? *optical_latency_sd_s : finite_or(optical ? optical->latency_s.sd : kNaN, kAssumedLatencySdS);
+  const double sd_em = em && em->latency_s.measured ? finite_or(em->latency_s.sd, kAssumedLatencySdS) : kAssumedLatencySdS;
+  const double jitter_optical = optical && optical->receive_jitter_s.measured ? finite_or(optical->receive_jitter_s.value, 0.0) : 0.0;
+  const double jitter_em = em && em->receive_jitter_s.measured ? finite_or(em->receive_jitter_s.value, 0.0) : 0.0;
+  return kTimeBoundSigmas * std::sqrt(sd_optical * sd_optical + sd_em * sd_em + jitter_optical * jitter_optical +
+                                      jitter_em * jitter_em);
 }
 
 detection::NoiseModel noise_model_of(const field::EmJitterLaw& law) {

@@ -53,6 +53,9 @@ Result<void> validate(const FusionOptions& o) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("max_handover_mm {} is not finite and >= 0", o.max_handover_mm));
   }
+  if (!(std::isfinite(o.time_bound_s) && o.time_bound_s >= 0.0)) {
+    return fail(ErrorCode::InvalidArgument, fmt::format("time_bound_s {} is not finite and >= 0", o.time_bound_s));
+  }
   if (!(std::isfinite(o.em_systematic_extra_mm) && o.em_systematic_extra_mm >= 0.0)) {
     return fail(ErrorCode::InvalidArgument,
                 fmt::format("em_systematic_extra_mm {} is not finite and >= 0", o.em_systematic_extra_mm));
@@ -316,6 +319,8 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
     const double miss = prediction_miss_mm_s2_ * std::exp(-(t_s - prediction_miss_t_s_) / options_.prediction_memory_s);
     systematic += miss * age_optical * age_optical;
   }
+  // A measurement stamped up to time_bound_s off its true time is off by the distance moved.
+  systematic += options_.time_bound_s * filter_.state().v_mm_s.norm();
   out.error_bound_mm = options_.bound_sigmas * sigma + systematic + offset.norm();
   out.error_bound_systematic_mm = systematic;
   out.source = source;

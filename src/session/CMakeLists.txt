@@ -11,6 +11,7 @@ hybridtrack_module(session
     freehand_pairs.cpp
     pose_csv_writer.cpp
     pose_tally.cpp
+    receive_jitter.cpp
     replay_samples.cpp
     run_config.cpp
     session_outputs.cpp

@@ -26,6 +26,11 @@ std::string figure_text(const field::DeviceFigure& f, double scale, const char* 
   return s;
 }
 
+/// "0.42 ms" for a measured receive jitter, "not measured" without one.
+std::string jitter_text(const field::DeviceFigure& f) {
+  return f.measured && std::isfinite(f.value) ? fmt::format("{:.2f} ms", 1000.0 * f.value) : "not measured";
+}
+
 /// The calibration's figures of one device, checked against its configuration.
 Result<const field::DeviceFigures*> figures_for(const field::Calibration& c, const DeviceConfig& device, bool em,
                                                 const std::string& file) {
@@ -177,6 +182,17 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
                                         "devices.optical.latency_s"));
   s.figures.push_back(fmt::format("EM latency {:.1f} ms ({})", 1000.0 * s.options.em_latency_s,
                                   figure_text(em_latency, 1000.0, "ms", config.em.latency_s.has_value())));
+  s.options.fusion.time_bound_s = fusion::time_bound_s(s.calibration, config.optical.latency_sd_s);
+  const double optical_sd = config.optical.latency_sd_s.value_or(optical_latency.sd);
+  s.figures.push_back(fmt::format(
+      "clock bound {:.1f} ms (99.9 %; a tool at 100 mm/s adds {:.2f} mm): optical latency sd {}, receive jitter "
+      "{} optical, {} EM",
+      1000.0 * s.options.fusion.time_bound_s, 100.0 * s.options.fusion.time_bound_s,
+      std::isfinite(optical_sd) ? fmt::format("{:.1f} ms ({})", 1000.0 * optical_sd,
+                                              config.optical.latency_sd_s ? "configured" : "from the calibration")
+                                : fmt::format("{:.1f} ms (assumed: set devices.optical.latency_sd_s)",
+                                              1000.0 * fusion::kAssumedLatencySdS),
+      jitter_text((*optical)->receive_jitter_s), jitter_text((*em)->receive_jitter_s)));
   s.figures.push_back(fmt::format("EM jitter {:.3f} mm per axis at {:.0f} mm, growing as r^{:.1f} ({})",
                                   law.sigma_ref_mm, law.range_ref_mm, law.exponent,
                                   law.measured ? fmt::format("measured over {} dwells", law.dwells) : "assumed"));

@@ -77,11 +77,12 @@ void RunConfigReader::read_devices(const TomlTable& table, RunConfig& config) co
 }
 
 void RunConfigReader::read_device(const TomlTable& table, DeviceConfig& config) const {
-  check_keys(table, {"driver", "latency_s", "port", "tcp", "baud", "error_mm", "birds", "format", "scale_in",
+  check_keys(table, {"driver", "latency_s", "latency_sd_s", "port", "tcp", "baud", "error_mm", "birds", "format", "scale_in",
                      "hemisphere", "acquisition", "tool_files", "reply", "file", "file_format", "counter_rate_hz",
                      "time_offset_s", "plus_frame", "plus_transforms"});
   read_choice(table, "driver", {"sim", "fob", "ndi", "replay"}, config.driver);
   config.latency_s = optional_number(table, "latency_s", Domain::NonNegative);
+  config.latency_sd_s = optional_number(table, "latency_sd_s", Domain::NonNegative);
   config.error_mm = optional_number(table, "error_mm", Domain::Positive);
   read_string(table, "port", true, config.port);
   read_string(table, "tcp", true, config.tcp);

@@ -149,6 +149,9 @@ Result<OpticalTracker> OpticalTracker::create(const OpticalTrackerConfig& c) {
   if (c.stated_latency_s && (bad(*c.stated_latency_s) || *c.stated_latency_s < 0.0)) {
     return bad_field("stated_latency_s", *c.stated_latency_s, ">= 0");
   }
+  if (c.stated_latency_sd_s && (bad(*c.stated_latency_sd_s) || *c.stated_latency_sd_s < 0.0)) {
+    return bad_field("stated_latency_sd_s", *c.stated_latency_sd_s, ">= 0");
+  }
   return OpticalTracker(c);
 }
 

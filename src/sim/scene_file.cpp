@@ -401,7 +401,8 @@ Trajectory SceneReader::trajectory(const TomlTable& owner, const Pose& start, Fr
 void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
   check_keys(table, {"pose", "device_id", "baseline_mm", "min_depth_mm", "max_depth_mm", "half_angle_x_deg",
                      "half_angle_y_deg", "angular_sigma_deg", "floor_sigma_mm", "led_slot_s", "frame_overhead_s",
-                     "latency_s", "clock_offset_s", "latency_jitter_s", "stated_latency_s"});
+                     "latency_s", "clock_offset_s", "latency_jitter_s", "stated_latency_s",
+                     "stated_latency_sd_s"});
   OpticalTrackerConfig& c = scene.optical;
   if (const toml::node* id = find(table, "device_id")) {
     c.device_id = static_cast<std::uint32_t>(
@@ -427,6 +428,7 @@ void SceneReader::read_optical(const TomlTable& table, Scene& scene) {
   c.clock_offset_s = optional_number(table, "clock_offset_s").value_or(c.clock_offset_s);
   c.latency_jitter_s = optional_number(table, "latency_jitter_s", Domain::NonNegative).value_or(c.latency_jitter_s);
   if (auto stated = optional_number(table, "stated_latency_s", Domain::NonNegative)) c.stated_latency_s = *stated;
+  if (auto sd = optional_number(table, "stated_latency_sd_s", Domain::NonNegative)) c.stated_latency_sd_s = *sd;
   if (Result<OpticalTracker> tracker = OpticalTracker::create(c); !tracker) {
     fail_at(tracker.error().code, table.line, table.path, tracker.error().message);
   }

@@ -25,6 +25,7 @@ const Eigen::Vector3d kForearmIn(0.0, -305.0, 650.0);       ///< the forearm blo
 const Eigen::Vector3d kInstrumentAway(0.0, 1500.0, 0.0);    ///< the steel instrument out of the room
 /// Generator 2's figures (see the header's comment for all of its ranges).
 constexpr double kStatedOpticalLatencyS = 0.020;  ///< what the optical tracker's documentation states
+constexpr double kStatedOpticalLatencySdS = 0.004;  ///< ... and how sure it is (1 sd)
 constexpr double kBumpS = 0.3;                    ///< a bump of the reference takes this long
 constexpr double kMinKeyGapS = 0.1;               ///< breathing keys this far from fixed ones at least
 constexpr double kPathStepS = 0.02;               ///< the sensors' paths are sampled this often
@@ -189,7 +190,8 @@ std::vector<DistorterSpec> static_steel(Draw& draw) {
 void draw_devices(Scene& scene, Draw& draw) {
   OpticalTrackerConfig& optical = scene.optical;
   optical.stated_latency_s = kStatedOpticalLatencyS;
-  optical.latency_s = kStatedOpticalLatencyS + std::clamp(draw.normal(0.0, 0.004), -0.010, 0.010);
+  optical.stated_latency_sd_s = kStatedOpticalLatencySdS;
+  optical.latency_s = kStatedOpticalLatencyS + std::clamp(draw.normal(0.0, kStatedOpticalLatencySdS), -0.010, 0.010);
   optical.latency_jitter_s = draw.uniform(0.0, 0.003);
 
   EmDeviceSpec& em = scene.em;

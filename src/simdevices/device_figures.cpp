@@ -13,6 +13,7 @@
 #include "hybridtrack/field/motion_jitter.hpp"
 #include "hybridtrack/registration/registered_time_offset.hpp"
 #include "hybridtrack/session/calibration_steps.hpp"
+#include "hybridtrack/session/receive_jitter.hpp"
 #include "hybridtrack/simdevices/sim_session.hpp"
 
 namespace hybridtrack::simdevices {
@@ -54,9 +55,17 @@ SimDeviceFigures measure_sim_device_figures(const sim::Scene& scene, const SimDe
   out.em.kind = out.optical.kind = kind;
   out.em.model = out.optical.model = "simulated";
   const double optical_latency = stated_optical_latency_s(scene);
-  out.optical.latency_s = field::DeviceFigure{optical_latency, kNaN, false, 0};
-  out.notes.push_back(fmt::format("optical latency {:.1f} ms: as the device states it (not measurable from its data)",
-                                  1000.0 * optical_latency));
+  const double optical_latency_sd = scene.optical.stated_latency_sd_s.value_or(kNaN);
+  out.optical.latency_s = field::DeviceFigure{optical_latency, optical_latency_sd, false, 0};
+  out.notes.push_back(fmt::format("optical latency {:.1f} ms{}: as the device states it (not measurable from its data)",
+                                  1000.0 * optical_latency,
+                                  std::isfinite(optical_latency_sd)
+                                      ? fmt::format(", sd {:.1f} ms", 1000.0 * optical_latency_sd)
+                                      : std::string(", no uncertainty stated")));
+  out.optical.receive_jitter_s = session::receive_jitter_s(optical);
+  out.em.receive_jitter_s = session::receive_jitter_s(em);
+  out.notes.push_back(fmt::format("receive jitter {:.2f} ms optical, {:.2f} ms EM (sd, from the frame intervals)",
+                                  1000.0 * out.optical.receive_jitter_s.value, 1000.0 * out.em.receive_jitter_s.value));
 
   // The EM latency against the optical one.
   session::ToolSensorCalibration tools;

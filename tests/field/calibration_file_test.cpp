@@ -81,6 +81,7 @@ Calibration full_calibration() {
   em.kind = "fob";
   em.latency_s = DeviceFigure{0.0125, 0.0007, true, 4200};
   em.jitter_mm = DeviceFigure{0.12, 0.01, true, 18};
+  em.receive_jitter_s = DeviceFigure{0.0011, std::numeric_limits<double>::quiet_NaN(), true, 9000};
   em.em_jitter.sigma_ref_mm = 0.31;
   em.em_jitter.exponent = 3.7;
   em.em_jitter.measured = true;
@@ -182,6 +183,10 @@ TEST(CalibrationFile, EveryFieldRoundTripsThroughAFile) {
   EXPECT_EQ(r->em_figures->latency_s.sd, 0.0007);
   EXPECT_TRUE(r->em_figures->latency_s.measured);
   EXPECT_EQ(r->em_figures->latency_s.samples, 4200u);
+  EXPECT_EQ(r->em_figures->receive_jitter_s.value, 0.0011);
+  EXPECT_TRUE(r->em_figures->receive_jitter_s.measured);
+  EXPECT_EQ(r->em_figures->receive_jitter_s.samples, 9000u);
+  EXPECT_FALSE(r->optical_figures->receive_jitter_s.measured);
   EXPECT_EQ(r->em_figures->em_jitter.sigma_ref_mm, 0.31);
   EXPECT_EQ(r->em_figures->em_jitter.exponent, 3.7);
   EXPECT_TRUE(r->em_figures->em_jitter.measured);

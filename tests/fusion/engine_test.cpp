@@ -11,6 +11,7 @@
 
 #include "fusion_test_support.hpp"
 #include "hybridtrack/core/numbers.hpp"
+#include "hybridtrack/fusion/engine_defaults.hpp"
 
 namespace hybridtrack::fusion {
 namespace {
@@ -333,6 +334,33 @@ TEST(FusionEngine, CreateNamesTheToolThatIsWrong) {
   o = engine_options();
   o.em_latency_s = -0.1;
   EXPECT_NE(error_of(two_tools(), o).find("em latency_s -0.1"), std::string::npos);
+}
+
+TEST(EngineDefaults, TheClockBoundComesFromTheCalibrationsLatencyFigures) {
+  field::Calibration c;  // no device figures: both latencies taken on trust
+  const double assumed = kTimeBoundSigmas * std::sqrt(2.0) * kAssumedLatencySdS;
+  EXPECT_NEAR(time_bound_s(c), assumed, 1e-12);
+  EXPECT_NEAR(default_engine_options(FusionMode::Fused, {}, c).fusion.time_bound_s, assumed, 1e-12);
+
+  field::DeviceFigures optical, em;
+  optical.latency_s = field::DeviceFigure{0.020, 0.004, false, 0};  // stated, with its sd
+  optical.receive_jitter_s = field::DeviceFigure{0.0008, kNaN, true, 3000};
+  em.latency_s = field::DeviceFigure{0.031, 0.0003, true, 12};      // measured against the optics
+  em.receive_jitter_s = field::DeviceFigure{0.0014, kNaN, true, 9000};
+  c.optical_figures = optical;
+  c.em_figures = em;
+  const double expected = kTimeBoundSigmas * std::sqrt(0.004 * 0.004 + 0.0003 * 0.0003 + 0.0008 * 0.0008 +
+                                                       0.0014 * 0.0014);
+  EXPECT_NEAR(time_bound_s(c), expected, 1e-12);
+  // A configured optical sd overrides the calibration's.
+  EXPECT_NEAR(time_bound_s(c, 0.001),
+              kTimeBoundSigmas * std::sqrt(0.001 * 0.001 + 0.0003 * 0.0003 + 0.0008 * 0.0008 + 0.0014 * 0.0014),
+              1e-12);
+  // An EM latency that was not measured is uncertain by the assumed sd.
+  c.em_figures->latency_s.measured = false;
+  EXPECT_NEAR(time_bound_s(c), kTimeBoundSigmas * std::sqrt(0.004 * 0.004 + kAssumedLatencySdS * kAssumedLatencySdS +
+                                                            0.0008 * 0.0008 + 0.0014 * 0.0014),
+              1e-12);
 }
 
 }  // namespace

@@ -515,6 +515,41 @@ TEST(ToolEstimator, ModesAndOptionsAreParsedAndValidated) {
   o = {};
   o.bias.jump_count = 0;
   EXPECT_NE(validate(o).error().message.find("jump_count"), std::string::npos);
+  o = {};
+  o.time_bound_s = -0.001;
+  EXPECT_NE(validate(o).error().message.find("time_bound_s -0.001"), std::string::npos);
+}
+
+/// The served bound of a tool seen by the optics alone at 60 Hz for 2 s, moving along x at
+/// `speed_mm_s`, with the clock's uncertainty `time_bound_s`.
+ToolPose optical_only_pose(double speed_mm_s, double time_bound_s) {
+  FusionOptions o;
+  o.time_bound_s = time_bound_s;
+  ToolEstimator est(0, o);
+  std::mt19937_64 rng(11);
+  ToolPose last;
+  for (int k = 0; k <= 120; ++k) {
+    const double t = k / 60.0;
+    const Eigen::Vector3d p(speed_mm_s * t, 0.0, -300.0);
+    est.on_optical(t, make_pose(Eigen::Quaterniond::Identity(), p + gaussian3(rng, 0.05)), TrackingStatus::Ok, 0.05);
+    last = est.serve(t);
+  }
+  return last;
+}
+
+TEST(ToolEstimatorFused, TheClockUncertaintyTimesTheSpeedIsPartOfTheBound) {
+  // 200 mm/s with a 10 ms clock bound: 2 mm more, so the pose is no longer Ok.
+  const ToolPose moving = optical_only_pose(200.0, 0.010);
+  const ToolPose moving_exact_clock = optical_only_pose(200.0, 0.0);
+  EXPECT_NEAR(moving.error_bound_mm - moving_exact_clock.error_bound_mm, 2.0, 0.1);
+  EXPECT_NEAR(moving.error_bound_systematic_mm - moving_exact_clock.error_bound_systematic_mm, 2.0, 0.1);
+  EXPECT_EQ(moving_exact_clock.status, TrackingStatus::Ok);
+  EXPECT_EQ(moving.status, TrackingStatus::Uncertain);
+  // A still tool loses nothing to the clock.
+  const ToolPose still = optical_only_pose(0.0, 0.010);
+  const ToolPose still_exact_clock = optical_only_pose(0.0, 0.0);
+  EXPECT_LT(still.error_bound_mm - still_exact_clock.error_bound_mm, 0.05);
+  EXPECT_EQ(still.status, TrackingStatus::Ok);
 }
 
 }  // namespace

@@ -232,14 +232,17 @@ TEST_F(Hardware, TheWorkflowRunsOnAnAuroraAndAPolaris) {
   for (const char* tool : {"Stylus", "Reference"}) {
     const nlohmann::json& t = s["tools"][tool];
     // The Aurora session's sparse calibration (CV p95 about 2.5 mm) leaves the fused bound
-    // near the 2 mm limit during hand-overs: 3-10 % of the Stylus' first 6 s (measured over
-    // repeated runs of this real-time test) are Uncertain, never Ok beyond the limit.
-    EXPECT_GT(t["ok_share"].get<double>(), 0.85) << tool << ": " << t.dump();
+    // near the 2 mm limit during hand-overs, and the clock's share (6.6 ms at 99.9 % from
+    // the configured 2 ms optical latency sd) adds 0.66 mm per 100 mm/s: 28 % of the Stylus'
+    // first 6 s were Uncertain in one run (3-10 % before the clock's share), never Ok beyond
+    // the limit.
+    EXPECT_GT(t["ok_share"].get<double>(), 0.6) << tool << ": " << t.dump();
     EXPECT_LT(t["ok_error_mean_mm"].get<double>(), 0.5) << tool << ": " << t.dump();
     EXPECT_EQ(t["ok_above_limit"].get<int>(), 0) << tool << ": " << t.dump();
   }
   EXPECT_THAT(output_, HasSubstr("device figures: EM jitter"));
   EXPECT_THAT(output_, HasSubstr("(measured over"));
+  EXPECT_THAT(output_, HasSubstr("optical latency sd 2.0 ms (configured)"));
 }
 
 // Real devices never run on a made-up room: no calibration, a calibration made with another
@@ -435,15 +438,12 @@ std::string plus_name(bool em, int channel) {
   return (em ? "Sensor" : "Tool") + std::to_string(channel) + (em ? "ToEMTracker" : "ToTracker");
 }
 
-/// The replay speed of the Ok-share comparisons: a sanitizer build running beside other tests
-/// drops samples at 20 times real time (under TSan 92 % against 99.7 % Ok in one of two
-/// otherwise equal runs), so it replays slower.
+/// The replay speed of the session replays: a sanitizer build running beside other tests
+/// drops samples at 20 times real time, so it replays slower.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 constexpr const char* kSessionSpeed = "6";
-constexpr bool kSanitized = true;
 #else
 constexpr const char* kSessionSpeed = "20";
-constexpr bool kSanitized = false;
 #endif
 
 // A PLUS sequence file with both trackers' transforms on one clock, as PlusServer records a
@@ -504,19 +504,17 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
     ASSERT_EQ(r.exit_code, 0) << r.output;
     summaries[k] = read_json(std::string(names[k]) + ".json");
   }
+  // The same data: every device's frames and Ok samples as from the device files.
   for (const char* role : {"optical", "em"}) {
+    EXPECT_EQ(device(summaries[0], role)["frames"], device(summaries[1], role)["frames"]) << role;
     EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
   }
-  // The same tracking: each tool's Ok share as from the device files. Not under a sanitizer:
-  // there the pipeline drops samples even at 6x when other tests run beside it (TSan: 93.5 %
-  // against 100 % Ok in one of two otherwise equal runs), so the shares say more about the
-  // scheduler than about the file; the sample counts above are compared in every build.
-  if (kSanitized) GTEST_SKIP() << "Ok shares under a sanitizer depend on the scheduler";
+  // Both track. Their Ok shares are not compared: a paced replay's served poses depend on
+  // the scheduler when other tests run beside it (CI on 107bb9e, release build: Reference
+  // 97.0 % from the PLUS file against 88.3 % from the device files; TSan: 93.5 % against
+  // 100 % in two runs of the same file), so they say more about the load than the file.
   for (const char* tool : {"Reference", "Stylus"}) {
-    const double plus = summaries[0]["tools"][tool]["ok_share"].get<double>();
-    const double csv = summaries[1]["tools"][tool]["ok_share"].get<double>();
-    EXPECT_GT(plus, 0.5) << tool;
-    EXPECT_NEAR(plus, csv, 0.05) << tool;
+    for (int k = 0; k < 2; ++k) EXPECT_GT(summaries[k]["tools"][tool]["ok_share"].get<double>(), 0.5) << tool << names[k];
   }
 }
 

@@ -126,7 +126,10 @@ TEST_F(RunCli, BenchGuaranteeWritesBothModes) {
 
 TEST_F(RunCli, ADiskThatFillsMidRunIsReportedAtOnceTrackingGoesOnAndTheFileLoads) {
   // The file size limit stands in for a full disk: writes past 3 MB (sh counts 512-byte
-  // blocks) fail with EFBIG, as they would with ENOSPC; about 8 MB would be written.
+  // blocks) fail with EFBIG, as they would with ENOSPC; about 8 MB would be written. The
+  // start-up calibration is cached first: its own run writes larger files than that.
+  const CliResult warm = run("run --config " + config() + " --duration 0.1 --speed 0 --view none --no-server");
+  ASSERT_EQ(warm.exit_code, 0) << warm.output;
   const CliResult r = run("run --config " + config() + " --duration 20 --speed 4 --view none --record " +
                               path("rec.igs.mha") + " --summary-json " + path("s.json"),
                           "trap '' XFSZ; ulimit -f 6000; exec ");

@@ -1,5 +1,6 @@
 #include "hybridtrack/session/device_session.hpp"
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -8,6 +9,7 @@
 
 #include "hybridtrack/field/calibrate.hpp"
 #include "hybridtrack/field/calibration_file.hpp"
+#include "hybridtrack/fusion/engine_defaults.hpp"
 #include "hybridtrack/io/tool_file.hpp"
 #include "io/temp_dir.hpp"
 
@@ -98,10 +100,23 @@ TEST_F(DeviceSessionFiles, EverythingComesFromTheCalibrationAndTheToolFiles) {
   EXPECT_EQ(s->options.fusion.calibration_allowance_mm, calibration.fit.cv_p95_mm);
   ASSERT_TRUE(s->optical_error_mm);
   EXPECT_NEAR(*s->optical_error_mm, 0.2 * std::sqrt(3.0), 1e-12);
-  ASSERT_EQ(s->figures.size(), 5u);
+  ASSERT_EQ(s->figures.size(), 6u);
   EXPECT_THAT(s->figures[1], HasSubstr("optical latency 0.0 ms (assumed"));
   EXPECT_THAT(s->figures[2], HasSubstr("EM latency 12.0 ms (measured over 4 samples, sd 1.00 ms)"));
-  EXPECT_THAT(s->figures[3], HasSubstr("EM jitter 0.200 mm per axis at 300 mm, growing as r^3.5"));
+  // The clock's share: the assumed optical sd and the measured EM one, no jitter measured.
+  const double clock_bound_s = fusion::kTimeBoundSigmas * std::hypot(fusion::kAssumedLatencySdS, 0.001);
+  EXPECT_NEAR(s->options.fusion.time_bound_s, clock_bound_s, 1e-12);
+  EXPECT_THAT(s->figures[3], HasSubstr(fmt::format("clock bound {:.1f} ms", 1000.0 * clock_bound_s)));
+  EXPECT_THAT(s->figures[3], HasSubstr("optical latency sd 5.0 ms (assumed: set devices.optical.latency_sd_s)"));
+  EXPECT_THAT(s->figures[3], HasSubstr("receive jitter not measured optical, not measured EM"));
+  EXPECT_THAT(s->figures[4], HasSubstr("EM jitter 0.200 mm per axis at 300 mm, growing as r^3.5"));
+  // A configured optical latency sd wins.
+  config.optical.latency_sd_s = 0.001;
+  s = prepare_device_session(config, fusion::FusionMode::Fused);
+  ASSERT_TRUE(s);
+  EXPECT_NEAR(s->options.fusion.time_bound_s, fusion::kTimeBoundSigmas * std::hypot(0.001, 0.001), 1e-12);
+  EXPECT_THAT(s->figures[3], HasSubstr("optical latency sd 1.0 ms (configured)"));
+  config.optical.latency_sd_s.reset();
   // A configured latency wins, and says so.
   config.em.latency_s = 0.02;
   s = prepare_device_session(config, fusion::FusionMode::Arbitration);

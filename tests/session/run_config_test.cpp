@@ -119,6 +119,7 @@ cache_dir = "none"
 
 [devices.optical]
 latency_s = 0.004
+latency_sd_s = 0.002
 
 [devices.em]
 latency_s = 0.012
@@ -162,7 +163,9 @@ max_clients = 4
   EXPECT_EQ(config->calibration.method, "rbf");
   EXPECT_EQ(config->calibration.cache_dir, "none");
   EXPECT_EQ(config->optical.latency_s, 0.004);
+  EXPECT_EQ(config->optical.latency_sd_s, 0.002);
   EXPECT_EQ(config->em.latency_s, 0.012);
+  EXPECT_FALSE(config->em.latency_sd_s);
   EXPECT_EQ(config->fusion.mode, "arbitration");
   EXPECT_EQ(config->fusion.reference, "Reference");
   EXPECT_EQ(config->fusion.error_limit_mm, 1.5);
@@ -259,7 +262,12 @@ TEST(RunConfigErrors, UnknownDeviceNamesKeyAndLine) {
 
 TEST(RunConfigErrors, UnknownKeyInDeviceTableNamesKeyAndLine) {
   const std::string message = error_of("[devices.em]\nlatency_s = 0.01\nlatency_ms = 10\n", ErrorCode::Parse);
-  EXPECT_THAT(message, HasSubstr("line 3: devices.em.latency_ms: unknown key (allowed here: driver, latency_s, port"));
+  EXPECT_THAT(message, HasSubstr("line 3: devices.em.latency_ms: unknown key (allowed here: driver, latency_s, latency_sd_s, port"));
+}
+
+TEST(RunConfigErrors, ANegativeLatencySdNamesKeyAndValue) {
+  EXPECT_THAT(error_of("[devices.optical]\nlatency_sd_s = -0.002\n", ErrorCode::InvalidArgument),
+              HasSubstr("line 2: devices.optical.latency_sd_s: must be >= 0, got -0.002"));
 }
 
 TEST(RunConfigErrors, UnknownKeyInEachTableIsAnError) {

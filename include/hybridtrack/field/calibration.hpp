@@ -81,6 +81,9 @@ struct DeviceFigures {
   /// Host receive time minus measurement time (s). The EM latency is measured against the
   /// optical one by temporal calibration; the optical latency itself cannot be (assumed).
   DeviceFigure latency_s;
+  /// Per-sample sd of the host receive time about the device's regular frame clock (s),
+  /// from the intervals between its frames (`session::receive_jitter_s`).
+  DeviceFigure receive_jitter_s;
   /// Per-axis position jitter of a still sensor or marker (mm); for EM at `em_jitter`'s range.
   DeviceFigure jitter_mm;
   EmJitterLaw em_jitter;  ///< EM only

@@ -18,7 +18,8 @@
 /// request time. Systematic: with the optics current, the EM share of the estimate
 /// (sigma_opt^2 / (sigma_opt^2 + sigma_em^2)) times the EM systematic bound, else the whole
 /// EM systematic bound: the bias's `bound_mm`, or `calibration_allowance_mm` for EM
-/// corrected without a bias. A pose with a larger bound than `error_limit_mm` is `Uncertain`.
+/// corrected without a bias. Plus the clock's share, |v| `time_bound_s` (v: the filter's
+/// velocity; the paper's arbitration has no such term). A pose with a larger bound than `error_limit_mm` is `Uncertain`.
 ///
 /// Hand-over: when the source set changes or the filter restarts, the step between the last
 /// served pose and the new estimate is kept as an offset that shrinks linearly to zero over
@@ -89,6 +90,11 @@ struct FusionOptions {
   /// not see the tool (mm, >= 0): what the calibration measured its bound to miss in
   /// held-out occlusions of its run (`field::BoundCoverage`).
   double em_systematic_extra_mm = 0.0;
+  /// How far the time a measurement is stamped with may lie from when it was taken, at the
+  /// bound's confidence (s, >= 0): the stated optical latency's uncertainty, the EM latency's
+  /// (measured against the optical) and both devices' jitter. A tool moving at v mm/s is
+  /// off by up to v times this, which the bound carries.
+  double time_bound_s = 0.0;
 };
 
 /// Checks every field (the message names it).

@@ -49,6 +49,10 @@ struct DeviceConfig {
   /// Host receive time minus measurement time (s, >= 0); unset: the device's own figure
   /// (the simulator's; 0 for hardware) or, for EM with `calibrate_latency`, estimated.
   std::optional<double> latency_s;
+  /// optical: the latency's uncertainty (s, 1 sd, >= 0) as its documentation or the user's
+  /// own measurement gives it; unset: the calibration's figure, else assumed 5 ms. With the
+  /// receive jitter it sets how far a moving tool's bound grows (`fusion::time_bound_s`).
+  std::optional<double> latency_sd_s;
   std::string port;              ///< fob, ndi: serial port ("/dev/ttyUSB0")
   std::string tcp;               ///< ndi: "host:port" of a TCP device (Vega), instead of `port`
   std::optional<int> baud;       ///< fob: the bird's DIP-switch rate (115200); ndi: the rate COMM switches to (115200)

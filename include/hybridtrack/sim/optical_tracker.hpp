@@ -136,6 +136,9 @@ struct OpticalTrackerConfig {
   /// unset: latency_s. Never used by the simulation: it is what a user is told, and
   /// `latency_s` is the truth.
   std::optional<double> stated_latency_s;
+  /// The stated latency's uncertainty (s, 1 sd, >= 0) as the documentation gives it; unset:
+  /// none stated (a user then assumes one). Never used by the simulation either.
+  std::optional<double> stated_latency_sd_s;
 
   /// `stated_latency_s`, or `latency_s` when it is unset (s).
   [[nodiscard]] double stated_latency() const { return stated_latency_s.value_or(latency_s); }
@@ -162,7 +165,7 @@ class OpticalTracker {
  public:
   /// Validates `config`: finite values, baseline > 0, 0 < min_depth < max_depth, volume
   /// half-angles in (0, pi/2), noise >= 0, led_slot_s > 0, frame_overhead_s >= 0,
-  /// latency_s >= 0, latency_jitter_s >= 0, stated_latency_s >= 0 when set. Fails with
+  /// latency_s >= 0, latency_jitter_s >= 0, stated_latency_s and stated_latency_sd_s >= 0 when set. Fails with
   /// InvalidArgument naming the field.
   [[nodiscard]] static Result<OpticalTracker> create(const OpticalTrackerConfig& config = {});
 
