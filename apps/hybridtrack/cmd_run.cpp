@@ -74,6 +74,7 @@ std::string warnings_text(std::uint32_t flags) {
   add(fusion::kFlagEmOutOfVolume, "EM outside calibrated volume");
   add(fusion::kFlagRegistrationDrift, "registration drift");
   add(fusion::kFlagHandOver, "hand-over");
+  add(fusion::kFlagFieldChanged, "field changed elsewhere");
   return w;
 }
 

@@ -39,6 +39,13 @@ void EmBiasTracker::reset() {
   *this = EmBiasTracker(options_);
 }
 
+void EmBiasTracker::distrust(double t_s) {
+  if (!started_ || last_t_s_ >= t_s) return;  // nothing held, or it has seen the field since
+  started_ = false;  // the next observation restarts it
+  trusted_ = false;
+  distrusted_ = true;
+}
+
 void EmBiasTracker::restart(double t_s, const Eigen::Vector3d& r_p, const Eigen::Vector3d& r_r) {
   started_ = true;
   trusted_ = false;
@@ -98,7 +105,10 @@ BiasObservation EmBiasTracker::observe(double t_s, const Pose& T_optical, const 
   var_mm2_ = (1.0 - alpha) * (var_mm2_ + alpha * d.squaredNorm() / 3.0);
   weight_sum_sq_ = (1.0 - alpha) * (1.0 - alpha) * weight_sum_sq_ + alpha * alpha;
   if (dt > 0.0) rate_mm_s_ += alpha * ((b_p_ - b_before) / dt - rate_mm_s_);
-  if (!trusted_ && t_s - settled_since_s_ >= options_.settle_s) trusted_ = true;
+  if (!trusted_ && t_s - settled_since_s_ >= options_.settle_s) {
+    trusted_ = true;
+    distrusted_ = false;
+  }
   measure_slope(t_s, T_em.translation());
   return out;
 }

@@ -158,7 +158,19 @@ std::span<const ToolPose> FusionEngine::complete(Frame& frame, bool optical) {
     ++stats_.em_frames;
     process_em();
   }
+  if (options_.fusion.mode == FusionMode::Fused) spread_field_change();
   return serve();
+}
+
+void FusionEngine::spread_field_change() {
+  // The EM field is one: where one tool sees it change (a steel instrument brought in, the
+  // emitter moved with the table), a bias another tool holds from before may be wrong too,
+  // and a single-sensor tool cannot see that itself.
+  double newest = field_change_spread_s_;
+  for (const ToolEstimator& e : estimators_) newest = std::max(newest, e.field_changed_s());
+  if (!(newest > field_change_spread_s_)) return;
+  field_change_spread_s_ = newest;
+  for (ToolEstimator& e : estimators_) e.distrust_bias(newest);
 }
 
 void FusionEngine::process_optical() {

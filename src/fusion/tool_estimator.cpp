@@ -174,6 +174,10 @@ void ToolEstimator::restart_filter(double t_s, const Pose& T, double sigma_mm, d
 
 void ToolEstimator::on_em(const EmToolMeasurement& m) {
   ++stats_.em;
+  const double dt = em_.present ? std::max(0.0, m.t_s - em_.t_s) : 0.0;
+  const double alpha = em_.present ? -std::expm1(-dt / kFieldChangeTauS) : 1.0;
+  distorted_share_ += alpha * ((m.status == TrackingStatus::Distorted ? 1.0 : 0.0) - distorted_share_);
+  if (distorted_share_ >= 0.5) distorted_run_s_ = m.t_s;
   em_status_ = m.status;
   em_sigma_mm_ = m.sigma_mm;
   if (m.status == TrackingStatus::Distorted) ++stats_.em_distorted;
@@ -196,9 +200,10 @@ void ToolEstimator::on_em(const EmToolMeasurement& m) {
   if (bias_.trusted() && !bias_.unusual() && (!optical_current || bias_.calm())) {
     T = bias_.apply(m.T_ref_tool);
     with_bias = true;
-  } else if (optical_current || bias_.jumps() > 0 || m.status != TrackingStatus::Ok) {
-    // With the optics in view an unsettled EM pose adds only its error; after a jump it is
-    // suspect; outside the calibrated volume it is uncorrected.
+  } else if (optical_current || bias_.jumps() > 0 || bias_.distrusted() || m.status != TrackingStatus::Ok) {
+    // With the optics in view an unsettled EM pose adds only its error; after a jump, or a
+    // change of the field seen elsewhere, it is suspect; outside the calibrated volume it
+    // is uncorrected.
     return;
   }
   const double sigma_mm =
@@ -227,6 +232,11 @@ void ToolEstimator::on_em(const EmToolMeasurement& m) {
   p_em_last_mm_ = m.T_ref_tool.translation();
 }
 
+void ToolEstimator::distrust_bias(double t_s) {
+  if (t_s - last_optical_fused_s_ <= options_.limits.max_optical_age_s) return;
+  bias_.distrust(t_s);
+}
+
 double ToolEstimator::em_systematic_mm(double t_s) const {
   return em_fused_with_bias_ ? bias_.bound_mm(t_s, p_em_last_mm_) : options_.calibration_allowance_mm;
 }
@@ -242,6 +252,7 @@ ToolPose ToolEstimator::serve(double t_s) {
     if (em_status_ == TrackingStatus::OutOfVolume) flags |= kFlagEmOutOfVolume;
   }
   if (bias_.unusual() || (bias_.jumps() > 0 && !bias_.trusted())) flags |= kFlagRegistrationDrift;
+  if (bias_.distrusted()) flags |= kFlagFieldChanged;
 
   ToolPose out;
   if (options_.mode == FusionMode::Arbitration) {

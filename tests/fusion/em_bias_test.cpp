@@ -244,6 +244,39 @@ TEST(EmBiasTracker, ARigidRegistrationChangeIsCorrectedAwayFromWhereItWasObserve
   EXPECT_GT(tracker.bound_mm(t_of(300), p_new), rigid_error);
 }
 
+TEST(EmBiasTracker, AChangeSeenElsewhereDistrustsAHeldBiasUntilItSettlesAgain) {
+  const ConstantResidual world;
+  const EmBiasOptions o;
+  EmBiasTracker tracker(o);
+  std::mt19937_64 rng(9);
+  for (int k = 0; k <= 100; ++k) (void)world.observe(tracker, t_of(k), rng);  // 0-2 s
+  ASSERT_TRUE(tracker.trusted());
+  // A change before the last observation is one this bias has seen: kept.
+  tracker.distrust(t_of(99));
+  EXPECT_TRUE(tracker.trusted());
+  EXPECT_FALSE(tracker.distrusted());
+  // After it (the tool occluded since 2 s): not trusted, no bound, no jump of its own.
+  tracker.distrust(3.0);
+  EXPECT_FALSE(tracker.trusted());
+  EXPECT_TRUE(tracker.distrusted());
+  EXPECT_TRUE(std::isinf(tracker.bound_mm(3.0, world.T_true.translation())));
+  EXPECT_EQ(tracker.jumps(), 0u);
+  // Seen again from 4 s, with the residual changed: it restarts from the new residual and
+  // is trusted once it has settled.
+  const Eigen::Vector3d shift(3.0, 0.0, -2.0);
+  for (int k = 200; k <= 300; ++k) {
+    const double t = t_of(k);
+    (void)world.observe(tracker, t, rng, shift);
+    if (t - 4.0 < o.settle_s - 1e-9) {
+      ASSERT_TRUE(tracker.distrusted()) << t;
+    }
+  }
+  EXPECT_TRUE(tracker.trusted());
+  EXPECT_FALSE(tracker.distrusted());
+  EXPECT_LT((tracker.position_mm() - (world.b + shift)).norm(), 0.3);
+  EXPECT_EQ(tracker.jumps(), 0u);
+}
+
 TEST(EmBiasTracker, ResetForgetsEverything) {
   const ConstantResidual world;
   EmBiasTracker tracker;

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -292,6 +293,42 @@ TEST(FusionEngine, PosesCanBeServedRelativeToAReferenceTool) {
   ASSERT_EQ(last.size(), 2u);
   EXPECT_NE(last[1].status, TrackingStatus::Ok) << "the reference is 0.2 s old";
   EXPECT_NE(last[0].status, TrackingStatus::Ok) << "so is every pose relative to it";
+}
+
+// A change of the field one tool sees (here the stylus's bias jumps while the optics see
+// it) makes the bias an occluded tool holds suspect: its bridge stops, flagged.
+TEST(FusionEngine, AFieldChangeOneToolSeesStopsTheBridgeOfAnother) {
+  std::vector<ToolDefinition> tools = {tool_of("Stylus", 5, kLayout, {0, 1, 2}),
+                                       tool_of("Reference", 7, {Eigen::Vector3d::Zero()}, {3})};
+  auto made = FusionEngine::create(tools, registration_only(), engine_options());
+  ASSERT_TRUE(made) << made.error().message;
+  FusionEngine e = std::move(*made);
+  const Pose kEmReference = kOptEm.inverse() * kOptReference;
+  const Eigen::Vector3d kStylusShift(6.0, 0.0, 0.0);  // the stylus's EM residual after 4 s (mm)
+  std::vector<ToolPose> reference;
+  for (int k = 0; k < 6 * 150; ++k) {  // 150 Hz EM, optics every third cycle
+    const double t = k / 150.0;
+    const Pose T_em_stylus =
+        t < 4.0 ? kEmStylus : make_pose(kEmStylus.rotation(), kEmStylus.translation() + kStylusShift);
+    for (std::uint32_t i = 0; i < 3; ++i) (void)e.push(em_sample(i, T_em_stylus, t, t + kEmLatency));
+    Sample ref = em_sample(0, kEmReference, t, t + kEmLatency);
+    ref.sensor_id = 3;
+    ref.pose = kEmReference;
+    const auto out = e.push(ref);
+    if (!out.empty()) reference.push_back(out[1]);
+    if (k % 3 != 0) continue;
+    (void)e.push(optical_sample(5, kOptStylus, t, t + kOpticalLatency));
+    if (t < 3.0) (void)e.push(optical_sample(7, kOptReference, t, t + kOpticalLatency));  // occluded from 3 s
+  }
+  const auto at = [&](double t) {
+    return *std::find_if(reference.begin(), reference.end(), [t](const ToolPose& p) { return p.t_s >= t; });
+  };
+  EXPECT_EQ(at(3.5).status, TrackingStatus::Ok) << "bridged with the held bias";
+  EXPECT_EQ(at(3.5).flags & kFlagFieldChanged, 0u);
+  EXPECT_GT(e.estimator(0).bias().jumps(), 0u) << "the stylus's residual jumped";
+  EXPECT_NE(at(4.5).status, TrackingStatus::Ok);
+  EXPECT_NE(at(4.5).flags & kFlagFieldChanged, 0u);
+  EXPECT_NE(at(5.9).status, TrackingStatus::Ok);
 }
 
 TEST(FusionEngine, CreateNamesTheToolThatIsWrong) {

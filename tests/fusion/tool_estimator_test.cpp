@@ -494,6 +494,72 @@ TEST(ToolEstimatorFused, OutOfVolumeEmDuringAnOcclusionBeforeTheBiasSettledIsNot
   }
 }
 
+TEST(ToolEstimatorFused, AFieldChangeSeenElsewhereStopsTheBridgeOfAnOccludedTool) {
+  ToolEstimator est(0, FusionOptions{});
+  std::mt19937_64 rng(21);
+  std::vector<Served> served;
+  Script script;
+  script.optical_visible = [](double t) { return !in_occlusion(t); };
+  run(est, 0, kOcclusionStart + kEmHz, script, rng, served);  // 1 s into the occlusion
+  ASSERT_EQ(served.back().pose.status, TrackingStatus::Ok) << "bridged with the held bias";
+  // Another tool saw the field change at 6 s: the held bias is suspect, the bridge stops.
+  est.distrust_bias(6.0);
+  run(est, kOcclusionStart + kEmHz, kOcclusionEnd, script, rng, served);
+  for (const Served& s : served) {
+    if (s.t < 6.0 + 1e-9 || s.t >= t_of_tick(kOcclusionEnd)) continue;
+    ASSERT_NE(s.pose.status, TrackingStatus::Ok) << s.t;
+    ASSERT_NE(s.pose.flags & kFlagFieldChanged, 0u) << s.t;
+  }
+  // Seen again, the bias restarts and settles; the optics serve Ok meanwhile.
+  run(est, kOcclusionEnd, kOcclusionEnd + 2 * kEmHz, script, rng, served);
+  EXPECT_EQ(served.back().pose.status, TrackingStatus::Ok);
+  EXPECT_EQ(served.back().pose.flags & kFlagFieldChanged, 0u);
+  EXPECT_FALSE(est.bias().distrusted());
+}
+
+TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolLeavesItsBias) {
+  ToolEstimator est(0, FusionOptions{});
+  std::mt19937_64 rng(22);
+  std::vector<Served> served;
+  run(est, 0, 3 * kEmHz, Script{}, rng, served);
+  ASSERT_TRUE(est.bias().trusted());
+  est.distrust_bias(t_of_tick(3 * kEmHz - 1));
+  EXPECT_TRUE(est.bias().trusted());
+  EXPECT_FALSE(est.bias().distrusted());
+}
+
+TEST(ToolEstimatorFused, DetectorFlagsOnMostRecentCyclesAreAChangeOfTheFieldLoneOnesNot) {
+  ToolEstimator est(0, FusionOptions{});
+  std::mt19937_64 rng(23);
+  EXPECT_TRUE(std::isinf(est.field_changed_s()));
+  std::vector<Served> served;
+  Script script;
+  // Every 50th cycle flagged (2 %, a detector's false alarms) and two in a row at 2 s; then
+  // every cycle from tick 400 (a steel instrument brought near).
+  script.em_status = [](double t) {
+    const int tick = static_cast<int>(std::lround(t * kEmHz));
+    return tick % 50 == 7 || tick == 300 || tick == 301 || tick >= 400 ? TrackingStatus::Distorted
+                                                                       : TrackingStatus::Ok;
+  };
+  run(est, 0, 400, script, rng, served);
+  EXPECT_TRUE(std::isinf(est.field_changed_s())) << "lone flags are no change";
+  run(est, 400, 450, script, rng, served);
+  // The weighted share reaches 1/2 after ln 2 tau = 69 ms: the 11th flagged cycle at 150 Hz.
+  EXPECT_GT(est.field_changed_s(), t_of_tick(408));
+  EXPECT_LT(est.field_changed_s(), t_of_tick(449) + 1e-9);
+  const double first = [&] {
+    ToolEstimator probe(0, FusionOptions{});
+    std::mt19937_64 r(23);
+    std::vector<Served> s;
+    for (int k = 0; k < 450; ++k) {
+      run(probe, k, k + 1, script, r, s);
+      if (std::isfinite(probe.field_changed_s())) return probe.field_changed_s();
+    }
+    return kInf;
+  }();
+  EXPECT_NEAR(first, t_of_tick(410), 1.5 / kEmHz);
+}
+
 TEST(ToolEstimator, ModesAndOptionsAreParsedAndValidated) {
   EXPECT_EQ(to_string(FusionMode::Arbitration), "arbitration");
   EXPECT_EQ(to_string(FusionMode::Fused), "fused");

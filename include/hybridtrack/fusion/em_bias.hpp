@@ -26,6 +26,10 @@
 /// measurement s = |b| / L: a large bias comes from a nearby distorter, whose field
 /// changes over about L. t_last and p_last: the last optical observation.
 ///
+/// A change seen elsewhere (`distrust`): another tool saw the field change after this bias
+/// was last observed; the bias is not trusted until it has restarted from new observations
+/// and settled again.
+///
 /// Sudden change. A residual whose innovation |r - b| is beyond k_jump (per-axis sigma of
 /// the innovation) for `jump_count` observations in a row is a jump: the registration may be
 /// broken, or a distorter moved. The bias restarts from the new residuals and is not trusted
@@ -80,6 +84,12 @@ class EmBiasTracker {
 
   /// Forgets the bias (e.g. when the calibration changes).
   void reset();
+  /// The field changed at `t_s` where another tool saw it: a bias last observed before then
+  /// is no longer trusted (`distrusted`) until it has restarted and settled; one observed
+  /// since is kept.
+  void distrust(double t_s);
+  /// Distrusted by a change seen elsewhere and not yet settled again.
+  [[nodiscard]] bool distrusted() const { return distrusted_; }
 
   /// The bias has settled: it can correct EM poses.
   [[nodiscard]] bool trusted() const { return trusted_; }
@@ -118,6 +128,7 @@ class EmBiasTracker {
   EmBiasOptions options_;
   bool started_ = false;
   bool trusted_ = false;
+  bool distrusted_ = false;
   std::uint64_t observations_ = 0;
   std::uint32_t jumps_ = 0;
   int unusual_in_row_ = 0;

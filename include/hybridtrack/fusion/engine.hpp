@@ -103,6 +103,8 @@ class FusionEngine {
   void process_em();
   std::span<const ToolPose> serve();
   std::span<const ToolPose> complete(Frame& frame, bool optical);
+  /// A change of the field one tool saw makes every other tool's held bias suspect (fused mode).
+  void spread_field_change();
 
   std::vector<ToolDefinition> tools_;
   EngineOptions options_;
@@ -120,6 +122,7 @@ class FusionEngine {
   /// Newest measurement time per device (optical, EM), for the clock-backwards check (s).
   double newest_optical_s_ = -std::numeric_limits<double>::infinity();
   double newest_em_s_ = -std::numeric_limits<double>::infinity();
+  double field_change_spread_s_ = -std::numeric_limits<double>::infinity();  ///< the newest change spread
   EngineStats stats_;
 };
 

@@ -29,6 +29,7 @@
 /// Staleness (both modes): with no measurement younger than the current ages, the last
 /// estimate is `Stale` up to `missing_after_s`, then `Missing`.
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <limits>
@@ -124,6 +125,13 @@ class ToolEstimator {
   void on_em(const EmToolMeasurement& m);
   /// The pose to serve at `t_s` (not earlier than the measurements given).
   [[nodiscard]] ToolPose serve(double t_s);
+  /// The field changed at `t_s` where another tool saw it: a bias held from before is not
+  /// trusted (`EmBiasTracker::distrust`) unless the optics see the tool now (they check it).
+  void distrust_bias(double t_s);
+  /// When this tool last saw the field change (s): its EM flagged by a detector on at least
+  /// half its cycles (exponentially weighted over `kFieldChangeTauS`), or its bias jumped;
+  /// -inf before any. A detector's lone false alarms (1 % of cycles) are no change.
+  [[nodiscard]] double field_changed_s() const { return std::max(distorted_run_s_, bias_.last_jump_s()); }
 
   [[nodiscard]] const ToolEstimatorStats& stats() const { return stats_; }
   [[nodiscard]] const EmBiasTracker& bias() const { return bias_; }
@@ -136,6 +144,8 @@ class ToolEstimator {
     double sigma_mm = 0.0;
   };
   static constexpr std::size_t kHistory = 8;
+  /// Time constant of the share of flagged EM cycles that counts as a change of the field (s).
+  static constexpr double kFieldChangeTauS = 0.1;
 
   void observe_bias(double t_s, const Pose& T_optical, double sigma_optical_mm);
   [[nodiscard]] double em_systematic_mm(double t_s) const;
@@ -152,6 +162,8 @@ class ToolEstimator {
   Candidate optical_, em_;
   double optical_sigma_mm_ = 0.1;
   TrackingStatus em_status_ = TrackingStatus::Missing;
+  double distorted_share_ = 0.0;  ///< weighted share of recent EM cycles a detector flagged
+  double distorted_run_s_ = -std::numeric_limits<double>::infinity();  ///< when it was last >= 1/2
   double em_sigma_mm_ = std::numeric_limits<double>::infinity();
   bool optical_known_ = false;  ///< the tool has been measured optically (it has LEDs)
 
