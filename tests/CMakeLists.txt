@@ -154,6 +154,7 @@ add_dependencies(experiment_test hybridtrack)
 hybridtrack_test(experiments_test
   SOURCES experiments/detection_metrics_test.cpp experiments/detection_experiment_test.cpp
           experiments/guarantee_test.cpp experiments/safety_invariant_test.cpp experiments/world_guarantee_test.cpp
+          experiments/corrupting_faults_test.cpp
   DEPS hybridtrack::experiments hybridtrack::simdevices hybridtrack::sim)
 
 hybridtrack_test(simdevices_test
