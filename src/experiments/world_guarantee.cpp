@@ -60,7 +60,15 @@ Result<WorldEntry> run_world(std::uint64_t world, const WorldsOptions& o, std::s
   auto scene = sim::load_scenario(name);
   if (!scene) return std::unexpected(scene.error().with_context(name));
   auto calibration = o.calibrate(*scene, name);
-  if (!calibration) return std::unexpected(calibration.error().with_context(name));
+  if (!calibration) {  // as `run` refuses to start without one: entered, not run
+    WorldEntry e;
+    e.world = world;
+    e.split = *split;
+    e.noise_seed = world_noise_seed(world);
+    e.refused = calibration.error().message;
+    e.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return e;
+  }
   warning = calibration->warning;
   GuaranteeOptions g;
   g.seeds = {world_noise_seed(world)};
@@ -200,6 +208,7 @@ class Members {
     return *it;
   }
   [[nodiscard]] Members object(const char* key) const { return Members(at(key), path(key)); }
+  [[nodiscard]] bool has(const char* key) const { return j_.contains(key); }
   [[nodiscard]] std::string path(std::string_view key) const {
     return path_.empty() ? std::string(key) : fmt::format("{}.{}", path_, key);
   }
@@ -492,7 +501,13 @@ Result<WorldsReport> run_worlds(const WorldsOptions& options) {
 
 WorldsTotals compute_totals(const WorldsReport& report) {
   WorldsTotals totals;
-  totals.worlds = report.worlds.size();
+  for (const WorldEntry& w : report.worlds) {
+    if (w.refused.empty()) {
+      ++totals.worlds;
+    } else {
+      totals.refused.push_back(w.world);
+    }
+  }
   const auto add = [](SplitTotals& s, const PoseFigures& f, std::uint64_t world) {
     s.served += f.served;
     s.ok += f.ok;
@@ -663,6 +678,7 @@ std::string worlds_report_json(const WorldsReport& report) {
     e["duration_s"] = w.duration_s;
     e["calibration"] = w.calibration;
     e["wall_s"] = w.wall_s;
+    if (!w.refused.empty()) e["refused"] = w.refused;
     for (const ModeFigures& m : w.modes) e[std::string(fusion::to_string(m.mode))] = mode_figures_json(m);
     worlds.push_back(std::move(e));
   }
@@ -671,6 +687,7 @@ std::string worlds_report_json(const WorldsReport& report) {
   const WorldsTotals totals = compute_totals(report);
   Json t;
   t["worlds"] = totals.worlds;
+  t["refused"] = totals.refused;
   for (const ModeTotals& m : totals.modes) {
     Json mj;
     mj["all_tools"] = scope_totals_json(m.tools_together);
@@ -740,6 +757,11 @@ Result<WorldsReport> parse_worlds_report_json(std::string_view text, std::string
       e.duration_s = w.number("duration_s");
       e.calibration = w.text("calibration");
       e.wall_s = w.number("wall_s");
+      if (w.has("refused")) {
+        e.refused = w.text("refused");
+        r.worlds.push_back(std::move(e));
+        continue;
+      }
       for (const fusion::FusionMode m : r.settings.modes) {
         const std::string key(fusion::to_string(m));
         e.modes.push_back(read_mode_figures(w.object(key.c_str()), m));
@@ -780,6 +802,10 @@ std::string format_worlds_report(const WorldsReport& report, std::size_t listed)
   out += head1 + "\n" + head2 + "\n";
   for (const WorldEntry& w : report.worlds) {
     std::string row = fmt::format("  {:<6} {:<5}", w.world, sim::to_string(w.split));
+    if (!w.refused.empty()) {
+      out += row + " | refused: " + w.refused + "\n";
+      continue;
+    }
     for (std::size_t m = 0; m < nm; ++m) {
       if (m >= w.modes.size()) continue;
       const ModeFigures& f = w.modes[m];
@@ -872,6 +898,12 @@ std::string format_worlds_report(const WorldsReport& report, std::size_t listed)
   }
 
   // Worlds meeting each target.
+  if (!totals.refused.empty()) {
+    out += fmt::format("\nrefused (no calibration could be made, not run): {} world{}:",
+                       totals.refused.size(), totals.refused.size() == 1 ? "" : "s");
+    for (const std::uint64_t w : totals.refused) out += fmt::format(" {}", w);
+    out += "\n";
+  }
   out += fmt::format("\nworlds meeting each target (of {})", totals.worlds);
   out += fmt::format("\n  {:<44}", "");
   for (const ModeTotals& t : totals.modes) out += fmt::format(" {:>12}", fusion::to_string(t.mode));

@@ -319,16 +319,39 @@ TEST(WorldsRunner, ThreadsGiveWhatOneThreadGivesAndEveryViolationIsCounted) {
   }
 }
 
-TEST(WorldsRunner, AWorldThatCannotBeCalibratedIsNamed) {
+TEST(WorldsRunner, AWorldThatCannotBeCalibratedIsRefusedAndTheOthersRun) {
   WorldsOptions o;
-  o.worlds = {1000, 1001, 1002};
+  o.worlds = {1000, 1001};
+  o.settings.range = "1000-1001";
+  o.settings.duration_s = 4.0;
   o.jobs = 2;
-  o.calibrate = [](const sim::Scene&, const std::string& scenario) -> Result<WorldCalibration> {
-    return fail(ErrorCode::NotFound, "no calibration for " + scenario);
+  o.calibrate = [](const sim::Scene& scene, const std::string& scenario) -> Result<WorldCalibration> {
+    if (scenario == "world:1001") return fail(ErrorCode::NotFound, "no calibration for " + scenario);
+    return quick_calibration(scene, scenario);
   };
   auto r = run_worlds(o);
-  ASSERT_FALSE(r.has_value());
-  EXPECT_THAT(r.error().message, HasSubstr("world:1000: no calibration for world:1000"));
+  ASSERT_TRUE(r.has_value()) << r.error().message;
+  ASSERT_EQ(r->worlds.size(), 2u);
+  EXPECT_TRUE(r->worlds[0].refused.empty());
+  EXPECT_EQ(r->worlds[0].modes.size(), 2u);
+  EXPECT_THAT(r->worlds[1].refused, HasSubstr("no calibration for world:1001"));
+  EXPECT_TRUE(r->worlds[1].modes.empty());
+  // Counted apart: the totals and targets are over the world that ran.
+  const WorldsTotals t = compute_totals(*r);
+  EXPECT_EQ(t.worlds, 1u);
+  EXPECT_EQ(t.refused, std::vector<std::uint64_t>{1001});
+  ASSERT_EQ(t.modes.size(), 2u);
+  EXPECT_EQ(t.modes[0].tools_together.all.served, r->worlds[0].modes[0].all.served);
+  const std::string text = format_worlds_report(*r);
+  EXPECT_THAT(text, HasSubstr("1001   test  | refused: no calibration for world:1001"));
+  EXPECT_THAT(text, HasSubstr("refused (no calibration could be made, not run): 1 world: 1001"));
+  EXPECT_THAT(text, HasSubstr("worlds meeting each target (of 1)"));
+  // It reads back refused.
+  auto back = parse_worlds_report_json(worlds_report_json(*r), "r.json");
+  ASSERT_TRUE(back.has_value()) << back.error().message;
+  EXPECT_EQ(back->worlds[1].refused, r->worlds[1].refused);
+  EXPECT_EQ(format_worlds_report(*back), text);
+
   o.calibrate = nullptr;
   r = run_worlds(o);
   ASSERT_FALSE(r.has_value());

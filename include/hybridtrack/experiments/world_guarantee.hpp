@@ -94,7 +94,10 @@ struct WorldEntry {
   double duration_s = 0.0;         ///< what was run (s)
   std::string calibration;         ///< where its calibration came from
   double wall_s = 0.0;             ///< calibration and run (s, wall)
-  std::vector<ModeFigures> modes;  ///< in `WorldsSettings::modes` order
+  std::vector<ModeFigures> modes;  ///< in `WorldsSettings::modes` order; empty when refused
+  /// Non-empty: the world's calibration could not be made (why), so it was not run, as a
+  /// real run refuses to start without one. Counted apart, never in the figures.
+  std::string refused;
 };
 
 /// What a multi-world run (or a merge of shards) measured, worlds ascending.
@@ -116,8 +119,9 @@ struct WorldsOptions {
   std::function<void(std::uint64_t world, const std::string&)> warn;
 };
 
-/// Runs every world (see the file comment). Fails naming the world whose scene, calibration
-/// or run failed (the other workers stop taking worlds), or an empty list or calibrator.
+/// Runs every world (see the file comment). A world whose calibration fails is entered as
+/// refused (`WorldEntry::refused`) and the run goes on. Fails naming the world whose scene or
+/// run failed (the other workers stop taking worlds), or on an empty list or calibrator.
 [[nodiscard]] Result<WorldsReport> run_worlds(const WorldsOptions& options);
 
 /// The share of Ok poses above their bound that counts a world against the bound target.
@@ -162,7 +166,8 @@ struct ModeTotals {
 
 /// Totals over the worlds of a report.
 struct WorldsTotals {
-  std::size_t worlds = 0;
+  std::size_t worlds = 0;   ///< worlds run (the refused ones not counted)
+  std::vector<std::uint64_t> refused;  ///< worlds whose calibration was refused
   std::vector<ModeTotals> modes;  ///< in `WorldsSettings::modes` order
 };
 
