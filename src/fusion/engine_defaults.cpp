@@ -30,13 +30,18 @@ EngineOptions default_engine_options(FusionMode mode, const detection::NoiseMode
 
 double time_bound_s(const field::Calibration& calibration, std::optional<double> optical_latency_sd_s) {
   const auto finite_or = [](double v, double fallback) { return std::isfinite(v) ? v : fallback; };
+  const auto jitter_of = [&](const std::optional<field::DeviceFigures>& d) {
+    return d && d->receive_jitter_s.measured ? finite_or(d->receive_jitter_s.value, 0.0) : 0.0;
+  };
   const std::optional<field::DeviceFigures>& optical = calibration.optical_figures;
   const std::optional<field::DeviceFigures>& em = calibration.em_figures;
-  const double sd_optical =
-      optical_latency_sd_s ? *optical_latency_sd_s : finite_or(optical ? optical->latency_s.sd : kNaN, kAssumedLatencySdS);
-  const double sd_em = em && em->latency_s.measured ? finite_or(em->latency_s.sd, kAssumedLatencySdS) : kAssumedLatencySdS;
-  const double jitter_optical = optical && optical->receive_jitter_s.measured ? finite_or(optical->receive_jitter_s.value, 0.0) : 0.0;
-  const double jitter_em = em && em->receive_jitter_s.measured ? finite_or(em->receive_jitter_s.value, 0.0) : 0.0;
+  const double sd_optical = optical_latency_sd_s
+                                ? *optical_latency_sd_s
+                                : finite_or(optical ? optical->latency_s.sd : kNaN, kAssumedLatencySdS);
+  const double sd_em =
+      em && em->latency_s.measured ? finite_or(em->latency_s.sd, kAssumedLatencySdS) : kAssumedLatencySdS;
+  const double jitter_optical = jitter_of(optical);
+  const double jitter_em = jitter_of(em);
   return kTimeBoundSigmas * std::sqrt(sd_optical * sd_optical + sd_em * sd_em + jitter_optical * jitter_optical +
                                       jitter_em * jitter_em);
 }

@@ -19,7 +19,8 @@
 /// (sigma_opt^2 / (sigma_opt^2 + sigma_em^2)) times the EM systematic bound, else the whole
 /// EM systematic bound: the bias's `bound_mm`, or `calibration_allowance_mm` for EM
 /// corrected without a bias. Plus the clock's share, |v| `time_bound_s` (v: the filter's
-/// velocity; the paper's arbitration has no such term). A pose with a larger bound than `error_limit_mm` is `Uncertain`.
+/// velocity; the paper's arbitration has no such term). A pose with a larger bound than
+/// `error_limit_mm` is `Uncertain`.
 ///
 /// Hand-over: when the source set changes or the filter restarts, the step between the last
 /// served pose and the new estimate is kept as an offset that shrinks linearly to zero over
