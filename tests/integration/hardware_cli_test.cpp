@@ -507,9 +507,10 @@ TEST_F(Hardware, APlusFileWithBothTrackersReplaysAsTheDeviceFilesDo) {
     ASSERT_EQ(r.exit_code, 0) << r.output;
     summaries[k] = read_json(std::string(names[k]) + ".json");
   }
-  // The same data: every device's frames and Ok samples as from the device files.
+  // The same data: every device's Ok samples as from the device files. (Not the frame
+  // counts: a paced replay can end with its last frame half read, 12,268 against 12,267 EM
+  // frames under TSan in CI on 3d0d2c0.)
   for (const char* role : {"optical", "em"}) {
-    EXPECT_EQ(device(summaries[0], role)["frames"], device(summaries[1], role)["frames"]) << role;
     EXPECT_EQ(device(summaries[0], role)["ok_samples"], device(summaries[1], role)["ok_samples"]) << role;
   }
   // Both track. Their Ok shares are not compared: a paced replay's served poses depend on
