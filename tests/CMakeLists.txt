@@ -39,6 +39,7 @@ hybridtrack_test(field_test
   SOURCES field/grid_lut_test.cpp field/polynomial_model_test.cpp field/rbf_model_test.cpp
           field/cross_validation_test.cpp field/model_json_test.cpp field/calibration_file_test.cpp
           field/em_corrector_test.cpp field/calibrate_test.cpp field/jitter_law_fit_test.cpp field/motion_jitter_test.cpp
+          field/local_error_map_test.cpp
   DEPS hybridtrack::field)
 
 hybridtrack_test(detection_test

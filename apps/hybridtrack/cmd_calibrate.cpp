@@ -154,6 +154,13 @@ int run_calibrate(const CalibrateArgs& a) {
              fmt_mm(cal.fit.cv_p95_mm), fmt_mm(cal.fit.cv_max_mm),
              a.cv_block_mm > 0.0 ? fmt::format("{:g} mm cubes held out", a.cv_block_mm) : "single samples held out",
              (a.method == "nearest" || a.method == "trilinear") ? "; held-out nodes filled from neighbours" : "");
+  if (!cal.local_error.empty()) {
+    const field::LocalErrorMap& m = cal.local_error;
+    fmt::print("local error:       held-out p{:.0f} per {:g} mm cell {} .. {} over {} cells (the EM bound uses it where "
+               "the tool is)\n",
+               100.0 * m.quantile, m.cell_mm, fmt_mm(*std::min_element(m.error_mm.begin(), m.error_mm.end())),
+               fmt_mm(m.max_mm()), m.error_mm.size());
+  }
   fmt::print("rotation:          fit RMS {}, CV RMS {}\n", fmt_deg(cal.fit.rotation_residual_rms_deg),
              fmt_deg(cal.fit.rotation_cv_rms_deg));
   fmt::print("coverage:          {:.0f} % of a 5x5x5 subdivision of the volume holds a sample\n",

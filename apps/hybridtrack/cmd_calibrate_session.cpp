@@ -160,6 +160,7 @@ int run_calibrate_session(const CalibrateSessionArgs& a) {
   options.cv_block_mm = a.cell_mm;
   // A hand-held collection is sparse: the support follows the cells that hold dwells.
   options.support_cell_mm = a.cell_mm;
+  options.local_error.cell_mm = options.local_error.radius_mm = a.cell_mm;
   auto fitted = field::calibrate(pairs, options);
   if (!fitted) return fail_with(fmt::format("calibration: {}", fitted.error().message));
   field::Calibration c = fitted->calibration;

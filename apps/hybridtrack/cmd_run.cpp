@@ -75,6 +75,7 @@ std::string warnings_text(std::uint32_t flags) {
   add(fusion::kFlagRegistrationDrift, "registration drift");
   add(fusion::kFlagHandOver, "hand-over");
   add(fusion::kFlagFieldChanged, "field changed elsewhere");
+  add(fusion::kFlagCalibrationError, "calibration error high here");
   return w;
 }
 

@@ -8,6 +8,7 @@ hybridtrack_module(field
     em_corrector.cpp
     grid_lut.cpp
     jitter_law_fit.cpp
+    local_error_map.cpp
     motion_jitter.cpp
     model_json.cpp
     polynomial_model.cpp

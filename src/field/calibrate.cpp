@@ -146,10 +146,14 @@ Result<CalibrationResult> calibrate(const io::CalibrationPairs& pairs, const Cal
   auto model = make_field_fitter(options, false)(samples);
   if (!model) return std::unexpected(model.error().with_context(fmt::format("{} fit", options.method)));
   cal.model = std::shared_ptr<const FieldModel>(std::move(*model));
+  std::vector<double> held_out_mm;
   auto report = cross_validate(samples, options.folds, options.seed, make_field_fitter(options, true),
-                               options.cv_block_mm, cal.model.get());
+                               options.cv_block_mm, cal.model.get(), &held_out_mm);
   if (!report) return std::unexpected(report.error().with_context("cross-validation"));
   cal.fit = std::move(*report);
+  auto local = build_local_error_map(samples.p_measured_em, held_out_mm, options.local_error);
+  if (!local) return std::unexpected(local.error().with_context("local error map"));
+  cal.local_error = std::move(*local);
   return out;
 }
 

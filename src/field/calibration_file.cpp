@@ -188,6 +188,52 @@ Result<std::optional<DeviceFigures>> device_figures_from_json(const json& device
   return std::optional<DeviceFigures>{std::move(out)};
 }
 
+json local_error_to_json(const LocalErrorMap& m) {
+  return json{{"origin_em_mm", jf::vec3_json(m.origin_em_mm)},
+              {"cell_mm", m.cell_mm},
+              {"cells", json::array({m.cells[0], m.cells[1], m.cells[2]})},
+              {"quantile", m.quantile},
+              {"global_mm", m.global_mm},
+              {"error_mm", m.error_mm}};
+}
+
+Result<LocalErrorMap> local_error_from_json(const json& j, std::string_view path) {
+  if (!j.is_object()) return fail(ErrorCode::Parse, fmt::format("{}: expected an object", path));
+  LocalErrorMap m;
+  auto origin = jf::vec3_at(j, "origin_em_mm", path);
+  if (!origin) return std::unexpected(origin.error());
+  m.origin_em_mm = *origin;
+  auto cell = jf::number_at(j, "cell_mm", path);
+  if (!cell) return std::unexpected(cell.error());
+  m.cell_mm = *cell;
+  auto cells = jf::member(j, "cells", path);
+  if (!cells) return std::unexpected(cells.error());
+  auto n = jf::numbers(**cells, 3, jf::join(path, "cells"));
+  if (!n) return std::unexpected(n.error());
+  for (std::size_t k = 0; k < 3; ++k) {
+    if ((*n)[k] != std::floor((*n)[k]) || (*n)[k] < 1.0 || (*n)[k] > 1000.0) {
+      return fail(ErrorCode::Parse, fmt::format("{}.cells[{}]: {} is not a count of cells", path, k, (*n)[k]));
+    }
+    m.cells[k] = static_cast<int>((*n)[k]);
+  }
+  auto quantile = jf::number_at(j, "quantile", path);
+  if (!quantile) return std::unexpected(quantile.error());
+  m.quantile = *quantile;
+  auto global = jf::number_at(j, "global_mm", path);
+  if (!global) return std::unexpected(global.error());
+  m.global_mm = *global;
+  auto values = jf::member(j, "error_mm", path);
+  if (!values) return std::unexpected(values.error());
+  const std::size_t count = static_cast<std::size_t>(m.cells[0]) * m.cells[1] * m.cells[2];
+  auto errors = jf::numbers(**values, count, jf::join(path, "error_mm"));
+  if (!errors) return std::unexpected(errors.error());
+  m.error_mm = std::move(*errors);
+  if (Result<void> ok = validate(m); !ok) {
+    return fail(ErrorCode::Parse, fmt::format("{}: {}", path, ok.error().message));
+  }
+  return m;
+}
+
 }  // namespace
 
 std::string calibration_checksum(const json& j) {
@@ -242,6 +288,7 @@ Result<json> calibration_to_json(const Calibration& c) {
     if (!model) return std::unexpected(model.error());
     j["volume"] = volume_to_json(c.model->volume());
     j["fit"] = fit_to_json(c.fit);
+    if (!c.local_error.empty()) j["local_error"] = local_error_to_json(c.local_error);
     j["model"] = std::move(*model);
   } else {
     j["volume"] = nullptr;
@@ -433,6 +480,11 @@ Result<Calibration> parse_calibration(std::string_view text, std::string_view so
   auto fit = fit_from_json(**fit_json, "fit");
   if (!fit) return wrap(fit.error());
   c.fit = std::move(*fit);
+  if (const auto local = j.find("local_error"); local != j.end()) {
+    auto map = local_error_from_json(*local, "local_error");
+    if (!map) return wrap(map.error());
+    c.local_error = std::move(*map);
+  }
   return c;
 }
 

@@ -273,7 +273,7 @@ bool FitReport::usable() const {
 }
 
 Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed, const FieldFitter& fit,
-                                 double block_mm, const FieldModel* fitted_on_all) {
+                                 double block_mm, const FieldModel* fitted_on_all, std::vector<double>* held_out_mm) {
   if (Result<void> ok = check_samples(samples); !ok) return std::unexpected(ok.error());
   const std::size_t n = samples.size();
   if (folds < 2 || static_cast<std::size_t>(folds) > n) {
@@ -358,6 +358,7 @@ Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::ui
     report.rotation_cv_rms_deg = rms(held_out_rotation);
   }
   report.coverage = volume_coverage(samples.p_measured_em, model.volume(), 5);
+  if (held_out_mm != nullptr) *held_out_mm = std::move(held_out);
   if (const auto* described = dynamic_cast<const DescribesParameters*>(&model)) {
     report.parameters = described->parameters();
   }

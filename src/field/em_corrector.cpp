@@ -1,5 +1,7 @@
 #include "hybridtrack/field/em_corrector.hpp"
 
+#include <memory>
+
 #include "hybridtrack/field/cross_validation.hpp"
 
 namespace hybridtrack::field {
@@ -7,6 +9,8 @@ namespace hybridtrack::field {
 EmCorrector::EmCorrector(const Calibration& calibration)
     : T_opt_em_(calibration.T_opt_em),
       model_(calibration.model),
+      local_error_(calibration.local_error.empty() ? nullptr
+                                                   : std::make_shared<const LocalErrorMap>(calibration.local_error)),
       margin_mm_(calibration.volume_margin_mm),
       policy_(calibration.out_of_volume) {}
 
@@ -39,6 +43,7 @@ CorrectedReading EmCorrector::correct(const Eigen::Vector3d& p_em, const Eigen::
   out.has_position = true;
   out.p_opt_mm = T_opt_em_ * (p_em + model_->position_offset(p_em));  // eq. (3)
   out.position_corrected = true;
+  if (local_error_ != nullptr) out.local_error_mm = local_error_->at(p_em);
   if (q_em_sensor != nullptr) {
     out.has_orientation = true;
     if (model_->corrects_orientation()) {

@@ -18,6 +18,7 @@ EmSensorInput corrected_em_input(const field::EmCorrector& corrector, TrackingSt
   in.reading.q = c.q_opt_sensor;
   in.reading.range_mm = p_em_mm.norm();
   in.reading.device_quality = device_quality;
+  in.calibration_error_mm = c.local_error_mm;
   return in;
 }
 

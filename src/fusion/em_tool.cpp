@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "hybridtrack/registration/quaternion_fit.hpp"
 
@@ -62,6 +63,7 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
   }
   std::size_t used = 0;
   bool all_corrected = true;
+  double calibration_error_mm = 0.0;
   std::size_t nearest = n;  // nearest sensor with an orientation
   for (std::size_t i = 0; i < n; ++i) {
     const EmSensorInput& s = sensors[i];
@@ -71,6 +73,9 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
     if (!poses_tool(s)) continue;
     ++used;
     if (s.status != TrackingStatus::Ok) all_corrected = false;
+    calibration_error_mm = std::isnan(s.calibration_error_mm) || std::isnan(calibration_error_mm)
+                               ? std::numeric_limits<double>::quiet_NaN()
+                               : std::max(calibration_error_mm, s.calibration_error_mm);
     const double sigma = noise_.sigma_mm(s.reading.range_mm);
     w_[i] = 1.0 / (sigma * sigma);
     x_[i] = s.reading.p_mm;
@@ -117,6 +122,7 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
     return out;
   }
   out.status = all_corrected ? TrackingStatus::Ok : TrackingStatus::OutOfVolume;
+  out.calibration_error_mm = calibration_error_mm;
   if (detectors_) {
     detection::BodySnapshot snapshot;
     snapshot.t_s = t_s;

@@ -163,6 +163,9 @@ void ToolEstimator::observe_bias(double t_s, const Pose& T_optical, double sigma
     return;  // nothing before it to interpolate from
   }
   (void)bias_.observe(t_s, T_optical, T_em, sigma_optical_mm, sigma_em);
+  const double l_after = after->calibration_error_mm;
+  const double l_before = before != nullptr ? before->calibration_error_mm : l_after;
+  local_error_seen_mm_ = std::isnan(l_before) || std::isnan(l_after) ? kNaN : std::max(l_before, l_after);
 }
 
 void ToolEstimator::restart_filter(double t_s, const Pose& T, double sigma_mm, double sigma_rad) {
@@ -189,7 +192,7 @@ void ToolEstimator::on_em(const EmToolMeasurement& m) {
   if (options_.mode == FusionMode::Arbitration || !m.has_pose()) return;
   if (m.status == TrackingStatus::Distorted) return;
 
-  history_[history_next_] = EmRecord{m.t_s, m.T_ref_tool, m.sigma_mm};
+  history_[history_next_] = EmRecord{m.t_s, m.T_ref_tool, m.sigma_mm, m.calibration_error_mm};
   history_next_ = (history_next_ + 1) % kHistory;
   history_count_ = std::min(history_count_ + 1, kHistory);
   if (pending_bias_ && m.t_s >= pending_t_s_) observe_bias(pending_t_s_, pending_T_, pending_sigma_mm_);
@@ -230,6 +233,7 @@ void ToolEstimator::on_em(const EmToolMeasurement& m) {
   last_em_fused_s_ = std::max(last_em_fused_s_, m.t_s);
   em_fused_with_bias_ = with_bias;
   p_em_last_mm_ = m.T_ref_tool.translation();
+  local_error_last_mm_ = m.calibration_error_mm;
 }
 
 void ToolEstimator::distrust_bias(double t_s) {
@@ -237,8 +241,16 @@ void ToolEstimator::distrust_bias(double t_s) {
   bias_.distrust(t_s);
 }
 
+double ToolEstimator::em_local_error_mm() const {
+  if (em_fused_with_bias_) {
+    const double step = local_error_last_mm_ - local_error_seen_mm_;
+    return std::isfinite(step) ? std::max(0.0, step) : 0.0;
+  }
+  return std::isfinite(local_error_last_mm_) ? local_error_last_mm_ : options_.calibration_allowance_mm;
+}
+
 double ToolEstimator::em_systematic_mm(double t_s) const {
-  return em_fused_with_bias_ ? bias_.bound_mm(t_s, p_em_last_mm_) : options_.calibration_allowance_mm;
+  return (em_fused_with_bias_ ? bias_.bound_mm(t_s, p_em_last_mm_) : 0.0) + em_local_error_mm();
 }
 
 ToolPose ToolEstimator::serve(double t_s) {
@@ -350,6 +362,10 @@ ToolPose ToolEstimator::serve_fused(double t_s) {
     out.status = TrackingStatus::Uncertain;  // EM alone and uncorrected: never Ok (em_input.hpp)
   } else {
     out.status = out.error_bound_mm <= lim.error_limit_mm ? TrackingStatus::Ok : TrackingStatus::Uncertain;
+    if (out.status == TrackingStatus::Uncertain && !optical_current &&
+        out.error_bound_mm - em_local_error_mm() <= lim.error_limit_mm) {
+      out.flags |= kFlagCalibrationError;
+    }
   }
 
   served_ = true;

@@ -9,13 +9,14 @@
 namespace hybridtrack::igtl::detail {
 namespace {
 
-constexpr std::array<std::pair<std::uint32_t, const char*>, 6> kFlagNames{{
+constexpr std::array<std::pair<std::uint32_t, const char*>, 7> kFlagNames{{
     {kFlagOccluded, "occluded"},
     {kFlagEmDistorted, "em_distorted"},
     {kFlagEmOutOfVolume, "em_out_of_volume"},
     {kFlagRegistrationDrift, "registration_drift"},
     {kFlagHandOver, "hand_over"},
     {kFlagFieldChanged, "field_changed"},
+    {kFlagCalibrationError, "calibration_error"},
 }};
 
 }  // namespace

@@ -112,6 +112,12 @@ Calibration full_calibration() {
   reference.residual_rms_mm = std::numeric_limits<double>::quiet_NaN();  // stored as null
   c.sensor_offsets = {stylus, reference};
   c.model = poly_model();
+  c.local_error.origin_em_mm = Eigen::Vector3d(-150.0, -100.0, -300.0);
+  c.local_error.cell_mm = 50.0;
+  c.local_error.cells = {3, 2, 1};
+  c.local_error.quantile = 0.95;
+  c.local_error.global_mm = 0.875;
+  c.local_error.error_mm = {0.5, 0.625, 0.75, 1.0 / 3.0, 2.25, 0.875};
   c.fit.method = "poly";
   c.fit.samples = 300;
   c.fit.residual_rms_mm = 0.21;
@@ -241,6 +247,13 @@ TEST(CalibrationFile, EveryFieldRoundTripsThroughAFile) {
   EXPECT_EQ(r->model->volume().min_mm, c.model->volume().min_mm);
   EXPECT_EQ(r->model->volume().max_mm, c.model->volume().max_mm);
   expect_same_model_values(*r->model, *c.model);
+
+  EXPECT_EQ(r->local_error.origin_em_mm, c.local_error.origin_em_mm);
+  EXPECT_EQ(r->local_error.cell_mm, c.local_error.cell_mm);
+  EXPECT_EQ(r->local_error.cells, c.local_error.cells);
+  EXPECT_EQ(r->local_error.quantile, c.local_error.quantile);
+  EXPECT_EQ(r->local_error.global_mm, c.local_error.global_mm);
+  EXPECT_EQ(r->local_error.error_mm, c.local_error.error_mm);
 }
 
 TEST(CalibrationFile, NotComputedFiguresAreStoredAsNull) {
@@ -508,6 +521,26 @@ TEST_F(DamagedCalibrationFile, MalformedFieldsAreNamed) {
   EXPECT_THAT(error_of(edited([](json& j) { j["registration"]["rejected"][1] = -4; })),
               HasSubstr("registration.rejected"));
   EXPECT_THAT(error_of(edited([](json& j) { j["fit"]["samples"] = "300"; })), HasSubstr("fit.samples"));
+}
+
+TEST_F(DamagedCalibrationFile, ALocalErrorMapThatDoesNotFitItsShapeIsNamed) {
+  EXPECT_THAT(error_of(edited([](json& j) { j["local_error"]["error_mm"].erase(5); })),
+              HasSubstr("local_error.error_mm"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["local_error"]["cells"][1] = 2.5; })), HasSubstr("local_error.cells[1]"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["local_error"]["error_mm"][4] = -0.1; })),
+              HasSubstr("value -0.1 of cell 4"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["local_error"]["cell_mm"] = 0.0; })), HasSubstr("cell_mm 0"));
+  EXPECT_THAT(error_of(edited([](json& j) { j["local_error"].erase("global_mm"); })),
+              HasSubstr("local_error.global_mm: missing"));
+}
+
+TEST_F(DamagedCalibrationFile, AFileWithoutALocalErrorMapLoadsWithAnEmptyOne) {
+  const std::string without = edited([](json& j) { j.erase("local_error"); });
+  write_all(path, without);
+  auto r = read_calibration_file(path);
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_TRUE(r->local_error.empty());
+  EXPECT_TRUE(std::isnan(r->local_error.at(Eigen::Vector3d::Zero())));
 }
 
 TEST_F(DamagedCalibrationFile, MethodDisagreeingWithTheModelIsRefused) {

@@ -214,6 +214,24 @@ TEST_F(EmCorrectorVolume, ReadingWithinTheMarginIsCorrected) {
   }
 }
 
+TEST_F(EmCorrectorVolume, ACorrectedReadingCarriesTheLocalErrorWhereItIsAndNoOtherDoes) {
+  Calibration cal = calibration_with(model, kMargin, OutOfVolumePolicy::PassUncorrected);
+  EXPECT_TRUE(std::isnan(EmCorrector(cal).correct(box.min_mm).local_error_mm)) << "no map";
+  cal.local_error.origin_em_mm = box.min_mm;
+  cal.local_error.cell_mm = 1e4;  // one cell for x below min + 1e4 ...
+  cal.local_error.cells = {2, 1, 1};
+  cal.local_error.error_mm = {0.4, 1.7};
+  cal.local_error.global_mm = 1.7;
+  ASSERT_TRUE(validate(cal.local_error));
+  const EmCorrector corrector(cal);
+  const CorrectedReading r = corrector.correct(box.min_mm);
+  ASSERT_EQ(r.status, TrackingStatus::Ok);
+  EXPECT_EQ(r.local_error_mm, 0.4);
+  const CorrectedReading out = corrector.correct(box.max_mm + Eigen::Vector3d::Constant(kMargin + 1.0));
+  ASSERT_EQ(out.status, TrackingStatus::OutOfVolume);
+  EXPECT_TRUE(std::isnan(out.local_error_mm)) << "not corrected: no local error of the correction";
+}
+
 TEST_F(EmCorrectorVolume, WithoutAMarginTheBoxItselfIsTheLimit) {
   const EmCorrector corrector(calibration_with(model, 0.0));
   EXPECT_TRUE(corrector.inside(box.max_mm));

@@ -68,6 +68,8 @@ struct Script {
   std::function<TrackingStatus(double)> em_status = [](double) { return TrackingStatus::Ok; };
   double em_sigma_mm = kEmSigma;  ///< per-axis noise, as given and as simulated
   double optical_sigma_mm = kOpticalSigma;
+  /// The calibration's local error where the EM sensors are (mm; NaN: no map).
+  std::function<double(double)> calibration_error_mm = [](double) { return kNaN; };
 };
 
 /// Feeds ticks [from, to): EM every tick, optics every third, each followed by a serve at
@@ -76,7 +78,9 @@ void run(ToolEstimator& est, int from, int to, const Script& script, std::mt1993
          std::vector<Served>& served) {
   for (int i = from; i < to; ++i) {
     const double t = t_of_tick(i);
-    est.on_em(em_measurement(t, script.em_bias(t), script.em_status(t), rng, script.em_sigma_mm));
+    EmToolMeasurement m = em_measurement(t, script.em_bias(t), script.em_status(t), rng, script.em_sigma_mm);
+    m.calibration_error_mm = script.calibration_error_mm(t);
+    est.on_em(m);
     Served s;
     s.t = t;
     s.pose = est.serve(t);
@@ -474,6 +478,71 @@ TEST(ToolEstimatorFused, UncorrectedEmWithoutAnEstablishedBiasIsNotUsed) {
   EXPECT_EQ(q.source, Source::Em);
   EXPECT_EQ(q.status, TrackingStatus::Ok);
   EXPECT_NEAR(q.error_bound_mm, o.bound_sigmas * 0.1 + o.calibration_allowance_mm, 1e-9);
+}
+
+TEST(ToolEstimatorFused, EmWithoutABiasCarriesTheLocalCalibrationErrorWhereItIs) {
+  // An EM-only tool: its bound's systematic part is the calibration's local error where its
+  // sensors are, the global allowance where the calibration has no map.
+  const FusionOptions o;
+  const auto served_with = [&](double local_mm) {
+    ToolEstimator est(0, o);
+    EmToolMeasurement m;
+    m.t_s = 1.0;
+    m.T_ref_tool = truth_at(1.0);
+    m.sigma_mm = 0.1;
+    m.sigma_rad = 0.002;
+    m.status = TrackingStatus::Ok;
+    m.calibration_error_mm = local_mm;
+    est.on_em(m);
+    return est.serve(1.0);
+  };
+  const ToolPose smooth = served_with(0.4);
+  EXPECT_EQ(smooth.status, TrackingStatus::Ok);
+  EXPECT_NEAR(smooth.error_bound_mm, o.bound_sigmas * 0.1 + 0.4, 1e-9);
+  EXPECT_EQ(smooth.flags & kFlagCalibrationError, 0u);
+
+  const ToolPose rough = served_with(1.8);  // 0.403 + 1.8 > 2 mm
+  EXPECT_EQ(rough.status, TrackingStatus::Uncertain);
+  EXPECT_NEAR(rough.error_bound_mm, o.bound_sigmas * 0.1 + 1.8, 1e-9);
+  EXPECT_NE(rough.flags & kFlagCalibrationError, 0u);
+
+  const ToolPose no_map = served_with(kNaN);
+  EXPECT_NEAR(no_map.error_bound_mm, o.bound_sigmas * 0.1 + o.calibration_allowance_mm, 1e-9);
+}
+
+TEST(ToolEstimatorFused, AHeldBiasCarriesTheRiseOfTheLocalErrorIntoARougherRegion) {
+  // The same occlusion twice (same noise): once the tool stays where the calibration's local
+  // error is 0.3 mm, once it goes on to a region of 1.5 mm from 6 s. The held bias absorbed
+  // the residual where it was seen; the rougher region adds 1.2 mm to the bound.
+  const FusionOptions o;
+  Script stays;
+  stays.optical_visible = [](double t) { return !in_occlusion(t); };
+  stays.calibration_error_mm = [](double) { return 0.3; };
+  Script moves = stays;
+  moves.calibration_error_mm = [](double t) { return t >= 6.0 ? 1.5 : 0.3; };
+  ToolEstimator a(0, o), b(0, o);
+  std::mt19937_64 rng_a(31), rng_b(31);
+  std::vector<Served> served_a, served_b;
+  run(a, 0, kOcclusionEnd, stays, rng_a, served_a);
+  run(b, 0, kOcclusionEnd, moves, rng_b, served_b);
+  ASSERT_EQ(served_a.size(), served_b.size());
+  int compared = 0, flagged = 0;
+  for (std::size_t k = 0; k < served_a.size(); ++k) {
+    const double t = served_a[k].t;
+    if (!in_occlusion(t) || t < t_of_tick(kOcclusionStart) + o.limits.max_optical_age_s + 1e-9) continue;
+    const ToolPose& pa = served_a[k].pose;
+    const ToolPose& pb = served_b[k].pose;
+    ASSERT_EQ(pa.source, Source::Em) << t;
+    const double expected = t >= 6.0 ? 1.2 : 0.0;
+    ASSERT_NEAR(pb.error_bound_mm - pa.error_bound_mm, expected, 1e-9) << t;
+    if (pa.status == TrackingStatus::Ok && pb.status != TrackingStatus::Ok) {
+      ++flagged;
+      ASSERT_NE(pb.flags & kFlagCalibrationError, 0u) << t;
+    }
+    ++compared;
+  }
+  EXPECT_GT(compared, 300);
+  EXPECT_GT(flagged, 0) << "some poses Ok in the smooth region are not in the rough one";
 }
 
 TEST(ToolEstimatorFused, OutOfVolumeEmDuringAnOcclusionBeforeTheBiasSettledIsNotUsed) {

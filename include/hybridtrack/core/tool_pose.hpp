@@ -19,9 +19,13 @@ enum ToolPoseFlag : std::uint32_t {
   kFlagEmOutOfVolume = 1u << 2,      ///< the newest EM pose is outside the calibrated volume
   kFlagRegistrationDrift = 1u << 3,  ///< the EM-optical residual changed suddenly: registration may be broken
   kFlagHandOver = 1u << 4,           ///< a source change is being smoothed out (included in the bound)
-  /// Another tool saw the EM field change (a detector fired on 3 cycles in a row, or its bias
-  /// jumped) after this tool's bias was last checked by the optics: the held bias is not trusted.
+  /// Another tool saw the EM field change (detectors flagged its EM on at least half its
+  /// recent cycles, or its bias jumped) after this tool's bias was last checked by the
+  /// optics: the held bias is not trusted.
   kFlagFieldChanged = 1u << 5,
+  /// EM alone carries the pose and the calibration's local error where its sensors are
+  /// (`field::LocalErrorMap`) is what puts its bound beyond the error limit: not `Ok` here.
+  kFlagCalibrationError = 1u << 6,
 };
 
 /// One served pose of one tool. Default-constructed it is `Invalid`, from no source.

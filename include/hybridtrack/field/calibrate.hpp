@@ -28,6 +28,7 @@ struct CalibrateOptions {
   double cv_block_mm = 50.0;       ///< cross-validation holds out cubes of this size (mm); 0: single samples
   std::uint64_t seed = 1;          ///< seed of the fold shuffle
   double support_cell_mm = 25.0;   ///< poly/rbf: support-mask cell (mm); 0: the bounding box
+  LocalErrorMapOptions local_error;  ///< the map of the held-out errors (`Calibration::local_error`)
   double volume_margin_mm = 5.0;   ///< readings this close outside the volume count as inside (mm), finite, >= 0
   OutOfVolumePolicy out_of_volume = OutOfVolumePolicy::PassUncorrected;
   bool robust = false;      ///< LMedS registration, rejected pairs left out of the fit

@@ -16,6 +16,7 @@
 #include "hybridtrack/core/pose.hpp"
 #include "hybridtrack/field/cross_validation.hpp"
 #include "hybridtrack/field/field_model.hpp"
+#include "hybridtrack/field/local_error_map.hpp"
 
 namespace hybridtrack::field {
 
@@ -116,6 +117,9 @@ struct Calibration {
   std::vector<SensorOffset> sensor_offsets;
   std::shared_ptr<const FieldModel> model;  ///< null: registration only, readings are never corrected
   FitReport fit;                            ///< of the model; empty (method "") without a model
+  /// The model's held-out error by place (`build_local_error_map` of the cross-validation);
+  /// empty without a model and in files without one (then `fit.cv_p95_mm` stands everywhere).
+  LocalErrorMap local_error;
   double volume_margin_mm = 0.0;            ///< a reading within this of volume() counts as inside (mm), >= 0
   OutOfVolumePolicy out_of_volume = OutOfVolumePolicy::PassUncorrected;
   /// The devices it was made with and what it measured about them; none in files of

@@ -116,8 +116,10 @@ struct FitReport {
 /// that is negative or not finite, an empty `fit`, or when any fit fails (the error says
 /// which fold). `fitted_on_all`, when given, is the caller's model already fitted on all
 /// `samples` and is used for the training figures instead of fitting them once more.
+/// `held_out_mm`, when given, receives each sample's held-out position error (mm, sample order).
 [[nodiscard]] Result<FitReport> cross_validate(const FieldSamples& samples, int folds, std::uint64_t seed,
                                                const FieldFitter& fit, double block_mm = 0.0,
-                                               const FieldModel* fitted_on_all = nullptr);
+                                               const FieldModel* fitted_on_all = nullptr,
+                                               std::vector<double>* held_out_mm = nullptr);
 
 }  // namespace hybridtrack::field

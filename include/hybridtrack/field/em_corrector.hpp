@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <limits>
 #include <memory>
 
 #include "hybridtrack/core/tracking_status.hpp"
@@ -23,6 +24,9 @@ struct CorrectedReading {
   Eigen::Quaterniond q_opt_sensor = Eigen::Quaterniond::Identity();  ///< R_opt_sensor
   bool position_corrected = false;     ///< the field model was applied to the position
   bool orientation_corrected = false;  ///< the model's rotation correction was applied
+  /// The calibration's local held-out error where the position was corrected (mm,
+  /// `LocalErrorMap::at`); NaN when not corrected or the calibration has no map.
+  double local_error_mm = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// Corrects readings with one calibration (shares its model).
@@ -41,6 +45,7 @@ class EmCorrector {
  private:
   Pose T_opt_em_;
   std::shared_ptr<const FieldModel> model_;
+  std::shared_ptr<const LocalErrorMap> local_error_;  ///< null: no map
   double margin_mm_ = 0.0;
   OutOfVolumePolicy policy_ = OutOfVolumePolicy::PassUncorrected;
 };

@@ -11,6 +11,8 @@
 /// readings differs by the static distortion itself. Under `drop` it gives no reading. The
 /// range is the sensor's distance from the emitter (the EM frame's origin). Allocation-free.
 
+#include <limits>
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -27,6 +29,9 @@ struct EmSensorInput {
   /// anything else: no usable position.
   TrackingStatus status = TrackingStatus::Invalid;
   detection::SensorReading reading;  ///< position/orientation in the reference frame, range, device quality
+  /// The calibration's local error where the reading was corrected (mm,
+  /// `field::CorrectedReading::local_error_mm`); NaN: not known.
+  double calibration_error_mm = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// A reading given as position `p_em_mm` (EM frame, mm), optional orientation `q_em_sensor`

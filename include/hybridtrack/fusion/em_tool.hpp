@@ -41,6 +41,10 @@ struct EmToolMeasurement {
   double sigma_rad = std::numeric_limits<double>::infinity();  ///< per-axis rotation noise (rad)
   std::uint32_t reasons = 0;  ///< bit k: detector k of the set fired
   std::uint16_t sensors = 0;  ///< sensors used
+  /// The largest local calibration error of the sensors used (mm, `EmSensorInput::
+  /// calibration_error_mm`), taken for the tool origin as the global figure was; NaN when
+  /// any used sensor's is not known.
+  double calibration_error_mm = std::numeric_limits<double>::quiet_NaN();
 
   [[nodiscard]] bool has_pose() const {
     return status == TrackingStatus::Ok || status == TrackingStatus::OutOfVolume ||

@@ -17,10 +17,16 @@
 /// with k = `bound_sigmas` and sigma_filter the filter's per-axis position sigma at the
 /// request time. Systematic: with the optics current, the EM share of the estimate
 /// (sigma_opt^2 / (sigma_opt^2 + sigma_em^2)) times the EM systematic bound, else the whole
-/// EM systematic bound: the bias's `bound_mm`, or `calibration_allowance_mm` for EM
-/// corrected without a bias. Plus the clock's share, |v| `time_bound_s` (v: the filter's
-/// velocity; the paper's arbitration has no such term). A pose with a larger bound than
-/// `error_limit_mm` is `Uncertain`.
+/// EM systematic bound. That is, for EM corrected without a bias, the calibration's local
+/// error L(p) where the tool's sensors are (`EmToolMeasurement::calibration_error_mm`; the
+/// global `calibration_allowance_mm` when the calibration has no map). With a held bias it
+/// is the bias's `bound_mm` plus max(0, L(p) - L(p_seen)): the bias absorbed the static
+/// residual where the optics last saw the tool, and a region whose held-out residuals are
+/// larger (close steel) leaves that much more; the bias's slope term covers the smooth
+/// part. Plus the clock's share, |v| `time_bound_s` (v: the filter's velocity; the paper's
+/// arbitration has no such term). A pose with a larger bound than `error_limit_mm` is
+/// `Uncertain`, flagged `kFlagCalibrationError` when EM alone carries it and the local
+/// error's part is what puts it beyond.
 ///
 /// Hand-over: when the source set changes or the filter restarts, the step between the last
 /// served pose and the new estimate is kept as an offset that shrinks linearly to zero over
@@ -67,7 +73,8 @@ struct FusionOptions {
   /// k: a per-axis sigma times this is the 3-D bound (sqrt of chi^2_3 at 0.999).
   double bound_sigmas = 4.03;
   /// Systematic error the static correction may leave (mm): EM corrected without an online
-  /// bias. Set it from the calibration (its cross-validated p95).
+  /// bias, where the calibration has no local error map. Set it from the calibration (its
+  /// cross-validated p95); the paper's arbitration uses it everywhere.
   double calibration_allowance_mm = 1.5;
   double handover_s = 0.3;  ///< a hand-over step is spread over this (s, >= 0)
   /// A measurement whose normalised innovation squared (6 dof) exceeds this is not fused.
@@ -143,6 +150,7 @@ class ToolEstimator {
     double t_s = 0.0;
     Pose T_ref_tool;
     double sigma_mm = 0.0;
+    double calibration_error_mm = 0.0;  ///< local calibration error (mm); NaN: not known
   };
   static constexpr std::size_t kHistory = 8;
   /// Time constant of the share of flagged EM cycles that counts as a change of the field (s).
@@ -150,6 +158,8 @@ class ToolEstimator {
 
   void observe_bias(double t_s, const Pose& T_optical, double sigma_optical_mm);
   [[nodiscard]] double em_systematic_mm(double t_s) const;
+  /// The part of `em_systematic_mm` that comes from the calibration's local error (mm).
+  [[nodiscard]] double em_local_error_mm() const;
   [[nodiscard]] ToolPose serve_fused(double t_s);
   void restart_filter(double t_s, const Pose& T, double sigma_mm, double sigma_rad);
 
@@ -185,6 +195,8 @@ class ToolEstimator {
   double em_gated_since_s_ = std::numeric_limits<double>::quiet_NaN();
   bool em_fused_with_bias_ = false;  ///< the last fused EM pose was bias-corrected
   Eigen::Vector3d p_em_last_mm_ = Eigen::Vector3d::Zero();  ///< raw EM position of the last fused EM pose
+  double local_error_last_mm_ = std::numeric_limits<double>::quiet_NaN();  ///< L(p) of the last fused EM pose
+  double local_error_seen_mm_ = std::numeric_limits<double>::quiet_NaN();  ///< L(p) at the last bias observation
   bool restarted_ = false;  ///< the filter restarted since the last serve
 
   // Hand-over.

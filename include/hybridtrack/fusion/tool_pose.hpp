@@ -6,6 +6,7 @@
 namespace hybridtrack::fusion {
 using hybridtrack::kFlagEmDistorted;
 using hybridtrack::kFlagEmOutOfVolume;
+using hybridtrack::kFlagCalibrationError;
 using hybridtrack::kFlagFieldChanged;
 using hybridtrack::kFlagHandOver;
 using hybridtrack::kFlagOccluded;

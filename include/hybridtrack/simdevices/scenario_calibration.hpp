@@ -35,7 +35,7 @@ inline constexpr double kMinCalibrationRunS = 1.0;
 
 /// Version of the cache layout and of what a key covers; part of every key, so raising it
 /// turns every older entry into a miss.
-inline constexpr int kCalibrationCacheVersion = 10;  // 10: receive jitter and the stated latency sd
+inline constexpr int kCalibrationCacheVersion = 11;  // 11: the local error map
 
 /// Settings of `calibrate_scenario`.
 struct ScenarioCalibrationOptions {
