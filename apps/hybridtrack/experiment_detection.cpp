@@ -24,6 +24,8 @@ constexpr std::array<const char*, 4> kThresholds{"0.5", "1.0", "1.5", "2.0"};
 /// The paper's Table 2 (%): detection of errors > 1 mm at each threshold; 0.5 mm was not given.
 const std::map<std::string, double> kPaperTable2{{"1.0", 0.67}, {"1.5", 0.39}, {"2.0", 0.28}};
 constexpr const char* kBody = "Plate";
+/// The tuning run's noise seed is the report run's plus this: thresholds are chosen there.
+constexpr std::uint64_t kTuningSeedOffset = 1000;
 
 /// The plate's entry of a detect report's paper_experiment.
 Result<nlohmann::json> plate_experiment(const nlohmann::json& report, const std::filesystem::path& path) {
@@ -116,16 +118,24 @@ Result<void> finish_table2(const ExperimentContext& c) {
   if (!plate) return std::unexpected(plate.error());
   auto cycles = plate_cycles(noise / "detections.csv");
   if (!cycles) return std::unexpected(cycles.error());
+  auto tuning_cycles = plate_cycles(c.work_dir / "detect-tuning" / "detections.csv");
+  if (!tuning_cycles) return std::unexpected(tuning_cycles.error());
   const PlateCycles& y = *cycles;
+  const PlateCycles& tune = *tuning_cycles;
   const std::size_t P = y.positive_delta.size(), N = y.negative_delta.size();
   nlohmann::json out;
   for (const char* t : kThresholds) {
     const double mm = std::stod(t);
-    const std::size_t fa = above(y.negative_delta, mm);
-    out["paper"][t] = rates(above(y.positive_delta, mm), P, fa, N);
-    const double s = threshold_at_rate(y.negative_score, double(fa) / double(N));
+    out["paper"][t] = rates(above(y.positive_delta, mm), P, above(y.negative_delta, mm), N);
+    // The combination's threshold is chosen on the tuning run (another noise seed): the score
+    // at which it fires on as many of that run's undisturbed cycles as the paper's check does
+    // there; both are then judged on this run, where neither was chosen.
+    const double tuning_rate =
+        double(above(tune.negative_delta, mm)) / double(tune.negative_delta.size());
+    const double s = threshold_at_rate(tune.negative_score, tuning_rate);
     out["combined"][t] = rates(above(y.positive_score, s), P, above(y.negative_score, s), N);
     out["combined"][t]["score_threshold"] = std::isfinite(s) ? nlohmann::json(s) : nlohmann::json(nullptr);
+    out["combined"][t]["tuning_false_alarm_rate"] = tuning_rate;
   }
   out["combined_noise_model"] = rates(above(y.positive_score, 1.0), P, above(y.negative_score, 1.0), N);
   out["combined_noise_model"]["false_alarm_rate_design"] = (*report)["thresholds"]["false_alarm_rate"];
@@ -139,19 +149,24 @@ Result<void> finish_table2(const ExperimentContext& c) {
                   {"negatives", "the plate's EM cycles with nothing moved since the calibration"},
                   {"paper", "eq. 4 on the first two sensors, fires when Delta_det > threshold"},
                   {"combined",
-                   "every detector that applies to the plate, its score threshold set so that it fires "
-                   "on no more undisturbed cycles than the paper's check at that threshold"}};
+                   "every detector that applies to the plate, its score threshold chosen on the tuning run "
+                   "so that it fires there on no more undisturbed cycles than the paper's check at that "
+                   "threshold; both judged on this run"},
+                  {"seed", c.seed},
+                  {"tuning_seed", c.seed + kTuningSeedOffset}};
   if (auto w = write_json_file(c.out_dir / "table2.json", out); !w) return w;
 
   std::string md = "## table2: detection of errors > 1 mm (paper Table 2)\n\n";
   md += fmt::format(
       "Simulated paper-lab, the steel rod at 100 poses around the plate; {} of the measurements have a "
       "sensor-1 error > 1 mm (paper: 77 %). Detection rate among those, false alarms among the cycles "
-      "with nothing moved.\n\n",
-      pct(out["errors_above_1mm_share"]));
+      "with nothing moved (noise seed {}). The combination's thresholds were chosen on another run (noise "
+      "seed {}): there it fires on as many undisturbed cycles as the paper's check; here neither was "
+      "tuned.\n\n",
+      pct(out["errors_above_1mm_share"]), c.seed, c.seed + kTuningSeedOffset);
   md +=
-      "| threshold (mm) | paper, published | paper's check (eq. 4): detected | false alarms | combined at the same "
-      "false alarms: detected | false alarms |\n|---|---|---|---|---|---|\n";
+      "| threshold (mm) | paper, published | paper's check (eq. 4): detected | false alarms | combined at the paper's "
+      "false alarms of the tuning run: detected | false alarms |\n|---|---|---|---|---|---|\n";
   for (const char* t : kThresholds) {
     md += fmt::format("| {} | {} | {} | {} | {} | {} |\n", t,
                       kPaperTable2.contains(t) ? fmt::format("{:.0f} %", 100.0 * kPaperTable2.at(t)) : "-",
@@ -268,7 +283,17 @@ void add_detection_jobs(const ExperimentContext& c, bool table2, bool fig5, bool
                     {}});
   if (fig5) jobs.push_back(ExperimentJob{"fig5", {"detect paper-lab"}, {}, [c] { return finish_figure(c, 5); }});
   if (fig6) jobs.push_back(ExperimentJob{"fig6", {"detect paper-lab"}, {}, [c] { return finish_figure(c, 6); }});
-  if (table2) jobs.push_back(ExperimentJob{"table2", {"detect paper-lab"}, {}, [c] { return finish_table2(c); }});
+  if (table2) {
+    jobs.push_back(ExperimentJob{"detect paper-lab (tuning)",
+                                 {},
+                                 {c.step("detect paper-lab (tuning)",
+                                         {"detect", "--scenario", "paper-lab", "--seed",
+                                          std::to_string(c.seed + kTuningSeedOffset), "--quiet", "--out",
+                                          w + "/detect-tuning"})},
+                                 {}});
+    jobs.push_back(ExperimentJob{
+        "table2", {"detect paper-lab", "detect paper-lab (tuning)"}, {}, [c] { return finish_table2(c); }});
+  }
 }
 
 }  // namespace hybridtrack::app
