@@ -64,9 +64,22 @@ OpticalCrossCheckDetector::OpticalCrossCheckDetector(std::vector<Eigen::Vector3d
 
 void OpticalCrossCheckDetector::reset() {
   for (Smoothed& s : smoothed_) s.active = false;
+  held_t_optical_s_ = std::numeric_limits<double>::quiet_NaN();
 }
 
 Decision OpticalCrossCheckDetector::evaluate(const BodySnapshot& snapshot) {
+  if (!snapshot.T_frame_body_optical) return Decision{};
+  if (std::isnan(snapshot.t_optical_s)) return judge(snapshot);
+  if (snapshot.t_optical_s == held_t_optical_s_) return held_;  // the same frame: its decision
+  BodySnapshot at_frame = snapshot;
+  at_frame.t_s = snapshot.t_optical_s;
+  at_frame.sensors = snapshot.sensors_at_optical;
+  held_ = judge(at_frame);
+  held_t_optical_s_ = snapshot.t_optical_s;
+  return held_;
+}
+
+Decision OpticalCrossCheckDetector::judge(const BodySnapshot& snapshot) {
   Decision d;
   if (!snapshot.T_frame_body_optical || snapshot.sensors.size() != p_sensor_in_body_mm_.size()) return d;
   std::size_t valid = 0;

@@ -61,6 +61,13 @@ struct BodyRun {
   const detection::ShapeDetector* shape = nullptr;
   std::unique_ptr<detection::PairDistanceDetector> paper;
   std::vector<detection::SensorReading> readings;  ///< scratch, one per body sensor
+  // The causal optical cross-check: the newest optical frame and the readings at its time.
+  std::vector<detection::SensorReading> previous;    ///< the readings of the cycle before
+  double previous_t_s = -std::numeric_limits<double>::infinity();
+  std::size_t next_frame = 0;                        ///< the first optical frame not yet taken
+  std::optional<Pose> T_opt_at_frame;                ///< the newest frame's pose, when Ok and bracketed
+  double frame_t_s = std::numeric_limits<double>::quiet_NaN();
+  std::vector<detection::SensorReading> at_frame;    ///< the readings interpolated to frame_t_s
 };
 
 Result<void> check_options(const DetectionExperimentOptions& o) {
@@ -177,6 +184,7 @@ Result<BodyRun> make_run(const ExperimentBody& b, const DetectionExperimentOptio
     run.paper = std::move(*paper);
   }
   run.readings.resize(b.body.sensors.size());
+  run.at_frame.resize(b.body.sensors.size());
   return run;
 }
 
@@ -201,16 +209,43 @@ std::vector<OpticalTrack> record_optical(sim::SimulatedWorld& world, double t_en
   return tracks;
 }
 
-/// T_opt_tool at device time `t_s` interpolated between the bracketing Ok frames.
-std::optional<Pose> optical_at(const OpticalTrack& track, double t_s, double max_gap_s) {
-  const auto it = std::upper_bound(track.t_s.begin(), track.t_s.end(), t_s);
-  if (it == track.t_s.begin() || it == track.t_s.end()) return std::nullopt;
-  const std::size_t j1 = static_cast<std::size_t>(it - track.t_s.begin());
-  const std::size_t j0 = j1 - 1;
-  if (!track.ok[j0] || !track.ok[j1]) return std::nullopt;
-  const double span = track.t_s[j1] - track.t_s[j0];
-  if (!(span > 0.0) || span > max_gap_s) return std::nullopt;
-  return interpolate(track.T_opt_tool[j0], track.T_opt_tool[j1], (t_s - track.t_s[j0]) / span);
+/// One reading at a time between two cycles': `u` of the way from `a` to `b`; invalid
+/// unless both have a position.
+detection::SensorReading reading_between(const detection::SensorReading& a, const detection::SensorReading& b,
+                                         double u) {
+  detection::SensorReading r;
+  if (!a.has_position() || !b.has_position()) return r;
+  r = b;
+  r.p_mm = a.p_mm + u * (b.p_mm - a.p_mm);
+  r.range_mm = a.range_mm + u * (b.range_mm - a.range_mm);
+  r.has_orientation = a.has_orientation && b.has_orientation;
+  if (r.has_orientation) r.q = a.q.slerp(u, b.q);
+  return r;
+}
+
+/// Takes the optical frames measured up to `t_s` (the cycle's time) into `run`: the newest
+/// one, when Ok and after the cycle before, with the body's readings interpolated to its
+/// time between that cycle's and this one's (causal: nothing after `t_s` is used). Then
+/// puts the newest frame into `snapshot` while it is at most `max_age_s` old.
+void take_optical(const OpticalTrack& track, double t_s, double max_age_s, BodyRun& run,
+                  detection::BodySnapshot& snapshot) {
+  while (run.next_frame < track.t_s.size() && track.t_s[run.next_frame] <= t_s) {
+    const std::size_t j = run.next_frame++;
+    const double t_frame = track.t_s[j];
+    run.T_opt_at_frame.reset();
+    if (!track.ok[j] || !(t_frame > run.previous_t_s) || run.previous.size() != run.readings.size()) continue;
+    const double span = t_s - run.previous_t_s;
+    const double u = span > 0.0 ? (t_frame - run.previous_t_s) / span : 1.0;
+    for (std::size_t i = 0; i < run.readings.size(); ++i) {
+      run.at_frame[i] = reading_between(run.previous[i], run.readings[i], u);
+    }
+    run.T_opt_at_frame = track.T_opt_tool[j];
+    run.frame_t_s = t_frame;
+  }
+  if (!run.T_opt_at_frame || t_s - run.frame_t_s > max_age_s) return;
+  snapshot.T_frame_body_optical = run.T_opt_at_frame;
+  snapshot.t_optical_s = run.frame_t_s;
+  snapshot.sensors_at_optical = run.at_frame;
 }
 
 }  // namespace
@@ -344,7 +379,7 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
       detection::BodySnapshot snapshot;
       snapshot.t_s = rec.t_s;
       snapshot.sensors = run.readings;
-      if (b.tool.has_optical()) snapshot.T_frame_body_optical = optical_at(optical[b.tool_index], rec.t_s, max_gap_s);
+      if (b.tool.has_optical()) take_optical(optical[b.tool_index], rec.t_s, max_gap_s, run, snapshot);
       rec.optical = snapshot.T_frame_body_optical.has_value();
 
       const detection::CombinedDecision decision = run.combined->evaluate(snapshot);
@@ -367,6 +402,8 @@ Result<DetectionExperiment> run_detection_experiment(sim::SimulatedWorld& world,
       }
       if (run.paper) rec.paper = outcome_of(run.paper->evaluate(snapshot));
       out.records.push_back(rec);
+      run.previous = run.readings;  // same size: no allocation after the first cycle
+      run.previous_t_s = rec.t_s;
     }
   }
   return out;

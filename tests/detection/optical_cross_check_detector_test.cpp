@@ -162,6 +162,37 @@ TEST(OpticalCrossCheck, DisplacedSensorFiresAndMeasuresTheError) {
   EXPECT_LT(d.threshold, 3.0);
 }
 
+TEST(OpticalCrossCheck, AnOlderOpticalFrameIsJudgedOnTheReadingsAtItsTimeOnceAndHeld) {
+  // Causal use: the frame at t = 1.0 is judged against the readings interpolated to its time
+  // (agreeing), not the cycle's own (the sensor displaced since); the next cycles with the
+  // same frame get the same decision, and a new frame is judged anew.
+  auto det = make_cross_check(plate());
+  const Pose T = *Pose::from_rotation_vector(Eigen::Vector3d(0.0, 0.5, 0.0), Eigen::Vector3d(0.0, 305.0, 0.0));
+  const std::vector<SensorReading> at_frame = exact_readings(plate(), T);
+  std::vector<SensorReading> now = at_frame;
+  now[1].p_mm += Eigen::Vector3d(0.0, 3.0, 0.0);
+  BodySnapshot snap{1.004, now, T};
+  snap.t_optical_s = 1.0;
+  snap.sensors_at_optical = at_frame;
+  const Decision first = det->evaluate(snap);
+  EXPECT_TRUE(first.evaluated);
+  EXPECT_FALSE(first.distorted);
+  EXPECT_NEAR(first.statistic, 0.0, 1e-9);
+  snap.t_s = 1.008;
+  snap.sensors_at_optical = now;  // would fire if it were judged again
+  const Decision held = det->evaluate(snap);
+  EXPECT_FALSE(held.distorted) << "the same frame's decision, held";
+  EXPECT_EQ(held.statistic, first.statistic);
+  snap.t_optical_s = 1.017;  // the next frame, against readings with the displaced sensor
+  const Decision next = det->evaluate(snap);
+  EXPECT_TRUE(next.distorted);
+  EXPECT_NEAR(next.statistic, 3.0, 1e-9);
+  det->reset();
+  snap.t_optical_s = 1.0;
+  snap.sensors_at_optical = at_frame;
+  EXPECT_FALSE(det->evaluate(snap).distorted) << "reset forgets the held frame";
+}
+
 TEST(OpticalCrossCheck, DisplacedSensorFiresUnderNoise) {
   const NoiseModel noise;
   auto det = make_cross_check(stylus());

@@ -60,6 +60,11 @@ struct BodySnapshot {
   std::span<const SensorReading> sensors;  ///< one per body sensor, in `RigidBody::sensors` order
   /// T_frame_body from the optical tracker, in the snapshot frame, when it sees the body.
   std::optional<Pose> T_frame_body_optical;
+  /// When the optical pose is older than `t_s` (a causal check takes the newest optical
+  /// frame, from before this cycle): its time (s) and the body's sensors interpolated to it
+  /// (one per sensor, same order). NaN and empty: the optical pose is at `t_s`.
+  double t_optical_s = std::numeric_limits<double>::quiet_NaN();
+  std::span<const SensorReading> sensors_at_optical{};
 };
 
 }  // namespace hybridtrack::detection

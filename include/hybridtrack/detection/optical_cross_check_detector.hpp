@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <string_view>
 #include <vector>
@@ -71,6 +72,12 @@ struct OpticalCrossCheckOptions {
 /// again after a gap (no optical pose or no valid reading of that sensor for longer than
 /// max_gap_s, or a time that does not increase) and after `reset()`.
 ///
+/// Causal use. A snapshot with `t_optical_s` (an optical frame older than the EM cycle) is
+/// judged on `sensors_at_optical`, the EM readings interpolated to the frame's time, so
+/// only data from before the cycle is used and neither side is extrapolated. One frame
+/// gives one decision: later snapshots with the same `t_optical_s` get it again (held until
+/// the next frame) without updating the smoothed part.
+///
 /// Not evaluated without an optical pose, without a valid sensor (valid and finite
 /// position), or when the snapshot's sensor count differs from the body's. A valid reading
 /// whose `range_mm` is missing gets the noise model's floor (the strictest threshold).
@@ -99,6 +106,7 @@ class OpticalCrossCheckDetector final : public Detector {
     Eigen::Vector3d mean_mm = Eigen::Vector3d::Zero();  ///< m_i (mm)
     double variance_factor = 1.0;                   ///< f_i
   };
+  Decision judge(const BodySnapshot& snapshot);
 
   OpticalCrossCheckDetector(std::vector<Eigen::Vector3d> p_sensor_in_body_mm, const OpticalCrossCheckOptions& options,
                             std::vector<double> chi3_root_by_count);
@@ -108,6 +116,8 @@ class OpticalCrossCheckDetector final : public Detector {
   /// sqrt(chi2_{1-alpha'}(3)) for m = index valid sensors (index 0 unused; empty in fixed mode).
   std::vector<double> chi3_root_by_count_;
   std::vector<Smoothed> smoothed_;  ///< per sensor; sized in the factory
+  double held_t_optical_s_ = std::numeric_limits<double>::quiet_NaN();  ///< frame of `held_`
+  Decision held_;  ///< the decision on that optical frame
 };
 
 }  // namespace hybridtrack::detection
