@@ -15,6 +15,13 @@ double percentile(std::span<const double> values, double p) {
   return sorted[index];
 }
 
+double upper_median_in_place(std::span<double> values) {
+  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), mid, values.end());
+  return *mid;
+}
+
 Summary summarize(std::span<const double> values) {
   Summary s;
   s.count = values.size();

@@ -209,13 +209,13 @@ std::vector<OpticalTrack> record_optical(sim::SimulatedWorld& world, double t_en
   return tracks;
 }
 
-/// One reading at a time between two cycles': `u` of the way from `a` to `b`; invalid
-/// unless both have a position.
+/// One reading at a time between two cycles': `u` of the way from `a` to `b`; where only one
+/// of them has a position, that one (less than a cycle off the time); else invalid.
 detection::SensorReading reading_between(const detection::SensorReading& a, const detection::SensorReading& b,
                                          double u) {
-  detection::SensorReading r;
-  if (!a.has_position() || !b.has_position()) return r;
-  r = b;
+  if (!a.has_position()) return b.has_position() ? b : detection::SensorReading{};
+  if (!b.has_position()) return a;
+  detection::SensorReading r = b;
   r.p_mm = a.p_mm + u * (b.p_mm - a.p_mm);
   r.range_mm = a.range_mm + u * (b.range_mm - a.range_mm);
   r.has_orientation = a.has_orientation && b.has_orientation;

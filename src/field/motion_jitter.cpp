@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "hybridtrack/core/numbers.hpp"
+#include "hybridtrack/core/statistics.hpp"
 
 namespace hybridtrack::field {
 namespace {
@@ -13,20 +14,12 @@ namespace {
 /// 1.4826 x the median absolute deviation from the median: the sd of a normal sample.
 double robust_sd(std::vector<double>& v) {
   if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  const double median = *mid;
+  const double median = upper_median_in_place(v);
   for (double& x : v) x = std::abs(x - median);
-  std::nth_element(v.begin(), mid, v.end());
-  return 1.4826 * *mid;
+  return 1.4826 * upper_median_in_place(v);
 }
 
-double median_of(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
+double median_of(std::vector<double> v) { return upper_median_in_place(v); }
 
 /// Rotation from a to b as a rotation vector (rad), in a's frame.
 Eigen::Vector3d rotation_step(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {

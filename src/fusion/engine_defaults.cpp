@@ -7,7 +7,7 @@
 namespace hybridtrack::fusion {
 
 EngineOptions default_engine_options(FusionMode mode, const detection::NoiseModel& noise,
-                                     const field::Calibration& calibration) {
+                                     const field::Calibration& calibration, std::optional<double> optical_latency_sd_s) {
   EngineOptions o;
   o.optical_device = 0;
   o.em_device = 1;
@@ -15,7 +15,7 @@ EngineOptions default_engine_options(FusionMode mode, const detection::NoiseMode
   o.detectors.noise = noise;
   if (std::isfinite(calibration.fit.cv_p95_mm)) o.fusion.calibration_allowance_mm = calibration.fit.cv_p95_mm;
   if (calibration.bound_coverage.measured) o.fusion.em_systematic_extra_mm = calibration.bound_coverage.extra_mm;
-  o.fusion.time_bound_s = time_bound_s(calibration);
+  o.fusion.time_bound_s = time_bound_s(calibration, optical_latency_sd_s);
   if (mode == FusionMode::Arbitration) {
     o.detectors.detectors = 1u << detection::detector_index("pair-distance");
     o.detectors.fixed_threshold_mm = 1.0;

@@ -149,7 +149,8 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
   }
 
   const field::EmJitterLaw& law = (*em)->em_jitter;
-  s.options = fusion::default_engine_options(mode, fusion::noise_model_of(law), s.calibration);
+  s.options =
+      fusion::default_engine_options(mode, fusion::noise_model_of(law), s.calibration, config.optical.latency_sd_s);
   const field::DeviceFigure& em_latency = (*em)->latency_s;
   const field::DeviceFigure& optical_latency = (*optical)->latency_s;
   s.options.optical_latency_s = config.optical.latency_s
@@ -170,10 +171,14 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
   }
 
   const field::Calibration& c = s.calibration;
-  s.figures.push_back(fmt::format("calibration {} ({} model, made {}): registration FRE {:.2f} mm, field CV RMS "
-                                  "{:.2f} mm, p95 {:.2f} mm (the allowance of EM without an online bias)",
-                                  file, c.method(), c.created_utc, c.registration.fre_rms_mm, c.fit.cv_rms_mm,
-                                  c.fit.cv_p95_mm));
+  s.figures.push_back(fmt::format(
+      "calibration {} ({} model, made {}): registration FRE {:.2f} mm, field CV RMS {:.2f} mm, p95 {:.2f} mm; {}", file,
+      c.method(), c.created_utc, c.registration.fre_rms_mm, c.fit.cv_rms_mm, c.fit.cv_p95_mm,
+      c.local_error.empty()
+          ? std::string("no local error map: the p95 is the allowance of EM without an online bias everywhere")
+          : fmt::format("local error {:.2f}-{:.2f} mm over {} cells of {:g} mm (EM's allowance where the tool is)",
+                        *std::min_element(c.local_error.error_mm.begin(), c.local_error.error_mm.end()),
+                        c.local_error.max_mm(), c.local_error.error_mm.size(), c.local_error.cell_mm)));
   s.figures.push_back(fmt::format("optical latency {:.1f} ms ({}{})", 1000.0 * s.options.optical_latency_s,
                                   figure_text(optical_latency, 1000.0, "ms", config.optical.latency_s.has_value()),
                                   optical_latency.measured || config.optical.latency_s
@@ -182,7 +187,6 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
                                         "devices.optical.latency_s"));
   s.figures.push_back(fmt::format("EM latency {:.1f} ms ({})", 1000.0 * s.options.em_latency_s,
                                   figure_text(em_latency, 1000.0, "ms", config.em.latency_s.has_value())));
-  s.options.fusion.time_bound_s = fusion::time_bound_s(s.calibration, config.optical.latency_sd_s);
   const double optical_sd = config.optical.latency_sd_s.value_or(optical_latency.sd);
   s.figures.push_back(fmt::format(
       "clock bound {:.1f} ms (99.9 %; a tool at 100 mm/s adds {:.2f} mm): optical latency sd {}, receive jitter "

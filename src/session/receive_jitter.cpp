@@ -6,17 +6,13 @@
 #include <numbers>
 #include <vector>
 
+#include "hybridtrack/core/statistics.hpp"
+
 namespace hybridtrack::session {
 namespace {
 
 constexpr std::size_t kMinIntervals = 20;
 constexpr double kMadToSd = 1.4826;  ///< sd over MAD of a normal distribution
-
-double median_of(std::vector<double> v) {
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 }  // namespace
 
@@ -37,7 +33,7 @@ field::DeviceFigure receive_jitter_s(std::span<const Sample> samples) {
     if (std::isfinite(dt)) intervals.push_back(dt);
   }
   if (intervals.size() < kMinIntervals) return out;
-  const double period = median_of(intervals);
+  const double period = upper_median_in_place(intervals);
   if (!(period > 0.0)) return out;
   std::vector<double> deviations;
   deviations.reserve(intervals.size());
@@ -45,7 +41,7 @@ field::DeviceFigure receive_jitter_s(std::span<const Sample> samples) {
     if (std::abs(dt - period) <= 0.5 * period) deviations.push_back(std::abs(dt - period));
   }
   if (deviations.size() < kMinIntervals) return out;
-  out.value = kMadToSd * median_of(std::move(deviations)) / std::numbers::sqrt2;
+  out.value = kMadToSd * upper_median_in_place(deviations) / std::numbers::sqrt2;
   out.measured = true;
   out.samples = intervals.size();
   return out;

@@ -8,6 +8,7 @@
 #include <optional>
 
 #include "hybridtrack/core/numbers.hpp"
+#include "hybridtrack/core/statistics.hpp"
 #include "hybridtrack/field/em_corrector.hpp"
 #include "hybridtrack/field/jitter_law_fit.hpp"
 #include "hybridtrack/field/motion_jitter.hpp"
@@ -91,11 +92,8 @@ SimDeviceFigures measure_sim_device_figures(const sim::Scene& scene, const SimDe
   auto jitter = field::fit_em_jitter_law(windows.range_mm, windows.sd_mm, windows.rotation_sd_deg);
   if (jitter && jitter->usable()) {
     out.em.em_jitter = jitter->law;
-    const double median_sd = [&] {
-      std::vector<double> v = windows.sd_mm;
-      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-      return v[v.size() / 2];
-    }();
+    std::vector<double> sd_mm = windows.sd_mm;
+    const double median_sd = upper_median_in_place(sd_mm);
     out.em.jitter_mm = field::DeviceFigure{median_sd, kNaN, true, windows.sd_mm.size()};
     out.notes.push_back(fmt::format("EM jitter {:.3f} mm per axis at {:.0f} mm, as r^{:.1f} ({} 1 s windows of moving "
                                     "sensors, ranges {:.0f}-{:.0f} mm)",

@@ -118,8 +118,8 @@ TEST(OrCaseDetection, TheIssuesTargetsAsMeasured) {
   EXPECT_TRUE(t[3]["met"].get<bool>()) << t[3].dump();  // >= 90 % of > 2 mm without optical, 3 sensors
   // Missed: a handful of cycles while the instrument arrives or leaves (docs/results.md). The
   // cross-check is causal: it compares each optical frame with the EM readings interpolated
-  // to its time, so where the cycle before the frame had no usable reading (the reference
-  // at 320.23 s, 7.95 mm) it cannot judge until the next frame.
+  // to its time, so a frame with no usable reading on either side of it (the reference at
+  // 320.23 s, 7.95 mm) is not judged, and its decision holds until the next frame.
   EXPECT_LE(t[2]["measured"].get<std::size_t>(), 20u) << t[2].dump();
   EXPECT_LT(t[2]["max_missed_error_mm"].get<double>(), 9.0) << t[2].dump();
 }

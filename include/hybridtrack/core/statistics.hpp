@@ -25,4 +25,9 @@ struct Summary {
 /// Nearest-rank percentile `p` (0 < p <= 100) of `values`; NaN when empty.
 [[nodiscard]] double percentile(std::span<const double> values, double p);
 
+/// The upper median of `values` (the element at n / 2 in sorted order: the median for odd
+/// n, the larger middle value for even n), reordering `values` in place (no allocation);
+/// NaN when empty. For the robust figures (MAD) that scan many windows.
+[[nodiscard]] double upper_median_in_place(std::span<double> values);
+
 }  // namespace hybridtrack

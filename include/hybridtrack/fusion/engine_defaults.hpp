@@ -1,7 +1,7 @@
 #pragma once
 /// hybridtrack's default engine settings, from what the user's devices and files give:
 /// the calibration (its cross-validated error becomes the allowance of EM corrected without
-/// an online bias) and the EM tracker's jitter law (the detectors' thresholds), for either
+/// an online bias where it has no local error map) and the EM tracker's jitter law (the detectors' thresholds), for either
 /// fusion mode. The simulated devices use the same policy with the scene's figures.
 ///
 ///  - fused: the shape, pair-distance and temporal detectors with noise-model thresholds at a
@@ -20,9 +20,11 @@
 
 namespace hybridtrack::fusion {
 
-/// The defaults above for `mode`, with `noise` as the EM jitter and `calibration`'s figures.
+/// The defaults above for `mode`, with `noise` as the EM jitter and `calibration`'s figures;
+/// `optical_latency_sd_s` as in `time_bound_s` (the configured figure, when there is one).
 [[nodiscard]] EngineOptions default_engine_options(FusionMode mode, const detection::NoiseModel& noise,
-                                                   const field::Calibration& calibration);
+                                                   const field::Calibration& calibration,
+                                                   std::optional<double> optical_latency_sd_s = std::nullopt);
 
 /// A latency taken on trust is uncertain by this (s, 1 sd) when nothing states how much.
 inline constexpr double kAssumedLatencySdS = 0.005;
