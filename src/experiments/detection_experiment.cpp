@@ -233,11 +233,12 @@ void take_optical(const OpticalTrack& track, double t_s, double max_age_s, BodyR
     const std::size_t j = run.next_frame++;
     const double t_frame = track.t_s[j];
     run.T_opt_at_frame.reset();
-    if (!track.ok[j] || !(t_frame > run.previous_t_s) || run.previous.size() != run.readings.size()) continue;
+    if (!track.ok[j] || !(t_frame > run.previous_t_s)) continue;
+    const bool first = run.previous.size() != run.readings.size();  // no cycle before: this one's
     const double span = t_s - run.previous_t_s;
-    const double u = span > 0.0 ? (t_frame - run.previous_t_s) / span : 1.0;
+    const double u = !first && span > 0.0 ? (t_frame - run.previous_t_s) / span : 1.0;
     for (std::size_t i = 0; i < run.readings.size(); ++i) {
-      run.at_frame[i] = reading_between(run.previous[i], run.readings[i], u);
+      run.at_frame[i] = first ? run.readings[i] : reading_between(run.previous[i], run.readings[i], u);
     }
     run.T_opt_at_frame = track.T_opt_tool[j];
     run.frame_t_s = t_frame;
