@@ -53,6 +53,17 @@ EmToolMeasurement em_measurement(double t, const Eigen::Vector3d& bias, Tracking
   return m;
 }
 
+/// A noise-free EM measurement of the tool at `t` (0.1 mm, 0.002 rad per axis stated).
+EmToolMeasurement exact_em_at(double t, TrackingStatus status) {
+  EmToolMeasurement m;
+  m.t_s = t;
+  m.T_ref_tool = truth_at(t);
+  m.sigma_mm = 0.1;
+  m.sigma_rad = 0.002;
+  m.status = status;
+  return m;
+}
+
 struct Served {
   double t = 0.0;
   bool after_optical = false;  ///< served right after an optical measurement (else after EM)
@@ -446,12 +457,7 @@ TEST(ToolEstimatorFused, UncorrectedEmWithoutAnEstablishedBiasIsNotUsed) {
   // An EM-only tool (never seen optically): an OutOfVolume EM pose has no bias and no field
   // correction, so it is not fused; the same pose corrected (Ok) is.
   const FusionOptions o;
-  EmToolMeasurement m;
-  m.t_s = 1.0;
-  m.T_ref_tool = truth_at(1.0);
-  m.sigma_mm = 0.1;
-  m.sigma_rad = 0.002;
-  m.status = TrackingStatus::OutOfVolume;
+  EmToolMeasurement m = exact_em_at(1.0, TrackingStatus::OutOfVolume);
 
   ToolEstimator out_of_volume(0, o);
   out_of_volume.on_em(m);
@@ -486,12 +492,7 @@ TEST(ToolEstimatorFused, EmWithoutABiasCarriesTheLocalCalibrationErrorWhereItIs)
   const FusionOptions o;
   const auto served_with = [&](double local_mm) {
     ToolEstimator est(0, o);
-    EmToolMeasurement m;
-    m.t_s = 1.0;
-    m.T_ref_tool = truth_at(1.0);
-    m.sigma_mm = 0.1;
-    m.sigma_rad = 0.002;
-    m.status = TrackingStatus::Ok;
+    EmToolMeasurement m = exact_em_at(1.0, TrackingStatus::Ok);
     m.calibration_error_mm = local_mm;
     est.on_em(m);
     return est.serve(1.0);
