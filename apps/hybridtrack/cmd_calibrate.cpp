@@ -158,7 +158,7 @@ int run_calibrate(const CalibrateArgs& a) {
     const field::LocalErrorMap& m = cal.local_error;
     fmt::print("local error:       held-out p{:.0f} per {:g} mm cell {} .. {} over {} cells (the EM bound uses it where "
                "the tool is)\n",
-               100.0 * m.quantile, m.cell_mm, fmt_mm(*std::min_element(m.error_mm.begin(), m.error_mm.end())),
+               100.0 * m.quantile, m.cell_mm, fmt_mm(m.min_mm()),
                fmt_mm(m.max_mm()), m.error_mm.size());
   }
   fmt::print("rotation:          fit RMS {}, CV RMS {}\n", fmt_deg(cal.fit.rotation_residual_rms_deg),

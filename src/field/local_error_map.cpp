@@ -25,6 +25,11 @@ double LocalErrorMap::at(const Eigen::Vector3d& p_em_mm) const {
   return error_mm[static_cast<std::size_t>(c[0] + cells[0] * (c[1] + cells[1] * c[2]))];
 }
 
+double LocalErrorMap::min_mm() const {
+  if (empty()) return std::numeric_limits<double>::quiet_NaN();
+  return *std::min_element(error_mm.begin(), error_mm.end());
+}
+
 double LocalErrorMap::max_mm() const {
   if (empty()) return std::numeric_limits<double>::quiet_NaN();
   return *std::max_element(error_mm.begin(), error_mm.end());

@@ -4,8 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
+#include "hybridtrack/core/numbers.hpp"
 #include "hybridtrack/registration/quaternion_fit.hpp"
 
 namespace hybridtrack::fusion {
@@ -73,9 +73,7 @@ EmToolMeasurement EmToolMeasurer::measure(double t_s, std::span<const EmSensorIn
     if (!poses_tool(s)) continue;
     ++used;
     if (s.status != TrackingStatus::Ok) all_corrected = false;
-    calibration_error_mm = std::isnan(s.calibration_error_mm) || std::isnan(calibration_error_mm)
-                               ? std::numeric_limits<double>::quiet_NaN()
-                               : std::max(calibration_error_mm, s.calibration_error_mm);
+    calibration_error_mm = max_or_nan(calibration_error_mm, s.calibration_error_mm);
     const double sigma = noise_.sigma_mm(s.reading.range_mm);
     w_[i] = 1.0 / (sigma * sigma);
     x_[i] = s.reading.p_mm;

@@ -165,7 +165,7 @@ void ToolEstimator::observe_bias(double t_s, const Pose& T_optical, double sigma
   (void)bias_.observe(t_s, T_optical, T_em, sigma_optical_mm, sigma_em);
   const double l_after = after->calibration_error_mm;
   const double l_before = before != nullptr ? before->calibration_error_mm : l_after;
-  local_error_seen_mm_ = std::isnan(l_before) || std::isnan(l_after) ? kNaN : std::max(l_before, l_after);
+  local_error_seen_mm_ = max_or_nan(l_before, l_after);
 }
 
 void ToolEstimator::restart_filter(double t_s, const Pose& T, double sigma_mm, double sigma_rad) {

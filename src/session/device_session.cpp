@@ -177,7 +177,7 @@ Result<DeviceSession> prepare_device_session(const RunConfig& config, fusion::Fu
       c.local_error.empty()
           ? std::string("no local error map: the p95 is the allowance of EM without an online bias everywhere")
           : fmt::format("local error {:.2f}-{:.2f} mm over {} cells of {:g} mm (EM's allowance where the tool is)",
-                        *std::min_element(c.local_error.error_mm.begin(), c.local_error.error_mm.end()),
+                        c.local_error.min_mm(),
                         c.local_error.max_mm(), c.local_error.error_mm.size(), c.local_error.cell_mm)));
   s.figures.push_back(fmt::format("optical latency {:.1f} ms ({}{})", 1000.0 * s.options.optical_latency_s,
                                   figure_text(optical_latency, 1000.0, "ms", config.optical.latency_s.has_value()),

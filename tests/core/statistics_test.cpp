@@ -8,6 +8,8 @@
 #include <random>
 #include <vector>
 
+#include "hybridtrack/core/numbers.hpp"
+
 namespace hybridtrack {
 namespace {
 
@@ -101,6 +103,21 @@ TEST(Percentile, ExactRankBoundariesForTwentyFiveValues) {
   EXPECT_EQ(percentile(v, 56.0), 14.0);
   EXPECT_EQ(percentile(v, 4.0), 1.0);
   EXPECT_EQ(percentile(v, 4.1), 2.0);
+}
+
+TEST(Statistics, UpperMedianTakesTheLargerMiddleValueInPlace) {
+  std::vector<double> odd{5.0, -1.0, 3.0};
+  EXPECT_EQ(upper_median_in_place(odd), 3.0);
+  std::vector<double> even{4.0, 1.0, 3.0, 2.0};
+  EXPECT_EQ(upper_median_in_place(even), 3.0);  // percentile(50) would give 2
+  EXPECT_TRUE(std::isnan(upper_median_in_place(std::span<double>())));
+}
+
+TEST(Numbers, MaxOrNanIsNotMeasuredWhenEitherIs) {
+  EXPECT_EQ(max_or_nan(0.4, 1.7), 1.7);
+  EXPECT_EQ(max_or_nan(1.7, 0.4), 1.7);
+  EXPECT_TRUE(std::isnan(max_or_nan(kNaN, 1.7)));
+  EXPECT_TRUE(std::isnan(max_or_nan(1.7, kNaN)));
 }
 
 }  // namespace

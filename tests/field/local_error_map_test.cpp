@@ -54,6 +54,7 @@ TEST(LocalErrorMap, ACornerOfLargeErrorsIsLargerThereAndNotFarAway) {
   // The far corner cell (centre 125, 125, 125) sees only samples at 0.4 mm.
   EXPECT_EQ(map->at(Eigen::Vector3d(100.0, 100.0, 100.0)), 0.4);
   EXPECT_EQ(map->max_mm(), 3.0);
+  EXPECT_EQ(map->min_mm(), 0.4);
   // Globally 7 of 125 (5.6 %) are 3 mm: the global p95 is 3 mm too, so one figure would
   // carry the corner's error everywhere.
   EXPECT_EQ(map->global_mm, 3.0);
@@ -95,6 +96,7 @@ TEST(LocalErrorMap, LookupsOutsideTheBoxTakeTheNearestCellAndAnEmptyMapIsNaN) {
   EXPECT_TRUE(std::isfinite(map->at(Eigen::Vector3d::Constant(std::nan("")))));
   EXPECT_TRUE(std::isnan(LocalErrorMap{}.at(Eigen::Vector3d::Zero())));
   EXPECT_TRUE(std::isnan(LocalErrorMap{}.max_mm()));
+  EXPECT_TRUE(std::isnan(LocalErrorMap{}.min_mm()));
 }
 
 TEST(LocalErrorMap, BadInputIsRefusedNamingTheValue) {

@@ -44,6 +44,8 @@ struct LocalErrorMap {
   [[nodiscard]] bool empty() const { return error_mm.empty(); }
   /// The local error at `p_em_mm` (EM frame, mm); NaN for an empty map.
   [[nodiscard]] double at(const Eigen::Vector3d& p_em_mm) const;
+  /// Smallest value of any cube (mm); NaN for an empty map.
+  [[nodiscard]] double min_mm() const;
   /// Largest value of any cube (mm); NaN for an empty map.
   [[nodiscard]] double max_mm() const;
 };
