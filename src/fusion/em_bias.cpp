@@ -46,6 +46,10 @@ void EmBiasTracker::distrust(double t_s) {
   distrusted_ = true;
 }
 
+void EmBiasTracker::resettle(double t_s) {
+  if (started_) change_seen_s_ = std::max(change_seen_s_, t_s);
+}
+
 void EmBiasTracker::restart(double t_s, const Eigen::Vector3d& r_p, const Eigen::Vector3d& r_r) {
   started_ = true;
   trusted_ = false;

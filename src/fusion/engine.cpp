@@ -169,8 +169,11 @@ void FusionEngine::spread_field_change() {
   double newest = field_change_spread_s_;
   for (const ToolEstimator& e : estimators_) newest = std::max(newest, e.field_changed_s());
   if (!(newest > field_change_spread_s_)) return;
+  // A detector keeps reporting a change while it lasts; a report after a quiet spell of a
+  // bias's settling time is a new change.
+  const bool new_change = !(newest - field_change_spread_s_ <= options_.fusion.bias.settle_s);
   field_change_spread_s_ = newest;
-  for (ToolEstimator& e : estimators_) e.distrust_bias(newest);
+  for (ToolEstimator& e : estimators_) e.distrust_bias(newest, new_change);
 }
 
 void FusionEngine::process_optical() {

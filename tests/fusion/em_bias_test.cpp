@@ -277,6 +277,41 @@ TEST(EmBiasTracker, AChangeSeenElsewhereDistrustsAHeldBiasUntilItSettlesAgain) {
   EXPECT_EQ(tracker.jumps(), 0u);
 }
 
+TEST(EmBiasTracker, AChangeReportedWhileSeenLeavesTheMeanButItSettlesAgainBeforeItIsHeld) {
+  const ConstantResidual world;
+  const EmBiasOptions o;
+  EmBiasTracker tracker(o);
+  tracker.resettle(0.0);  // nothing held: nothing to do
+  EXPECT_FALSE(tracker.settling());
+  std::mt19937_64 rng(10);
+  for (int k = 0; k <= 100; ++k) (void)world.observe(tracker, t_of(k), rng);  // 0-2 s
+  ASSERT_TRUE(tracker.trusted());
+  EXPECT_FALSE(tracker.settling());
+  const Eigen::Vector3d b = tracker.position_mm();
+  const double bound = tracker.bound_mm(t_of(100), world.T_true.translation());
+  tracker.resettle(t_of(100));
+  EXPECT_TRUE(tracker.settling());
+  EXPECT_TRUE(tracker.trusted()) << "it may still correct EM while the optics see the tool";
+  EXPECT_FALSE(tracker.distrusted());
+  EXPECT_EQ(tracker.position_mm(), b);
+  EXPECT_EQ(tracker.bound_mm(t_of(100), world.T_true.translation()), bound);
+  // Not observed (occluded): it stays settling however long.
+  EXPECT_TRUE(tracker.settling());
+  // Observed on: settled once settle_s of observations have passed since the report.
+  for (int k = 101; k <= 200; ++k) {
+    const double t = t_of(k);
+    (void)world.observe(tracker, t, rng);
+    ASSERT_EQ(tracker.settling(), t - t_of(100) < o.settle_s - 1e-9) << t;
+    ASSERT_TRUE(tracker.trusted()) << t;
+  }
+  EXPECT_EQ(tracker.jumps(), 0u);
+  // A report older than one already taken changes nothing; a newer one starts again.
+  tracker.resettle(t_of(50));
+  EXPECT_FALSE(tracker.settling());
+  tracker.resettle(t_of(200));
+  EXPECT_TRUE(tracker.settling());
+}
+
 TEST(EmBiasTracker, ResetForgetsEverything) {
   const ConstantResidual world;
   EmBiasTracker tracker;

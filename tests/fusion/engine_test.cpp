@@ -331,6 +331,46 @@ TEST(FusionEngine, AFieldChangeOneToolSeesStopsTheBridgeOfAnother) {
   EXPECT_NE(at(5.9).status, TrackingStatus::Ok);
 }
 
+// The same change while the optics still see the reference: its bias is not trusted until
+// it has settled on residuals since, so an occlusion 0.2 s later is not bridged with a mean
+// that may still hold the field from before (a table tilt moves it slowly, frame by frame).
+TEST(FusionEngine, AFieldChangeJustBeforeAnOcclusionStopsTheBridgeToo) {
+  std::vector<ToolDefinition> tools = {tool_of("Stylus", 5, kLayout, {0, 1, 2}),
+                                       tool_of("Reference", 7, {Eigen::Vector3d::Zero()}, {3})};
+  auto made = FusionEngine::create(tools, registration_only(), engine_options());
+  ASSERT_TRUE(made) << made.error().message;
+  FusionEngine e = std::move(*made);
+  const Pose kEmReference = kOptEm.inverse() * kOptReference;
+  const Eigen::Vector3d kStylusShift(6.0, 0.0, 0.0);
+  double jump_s = 0.0;
+  std::vector<ToolPose> reference;
+  for (int k = 0; k < 6 * 150; ++k) {
+    const double t = k / 150.0;
+    const Pose T_em_stylus =
+        t < 3.0 ? kEmStylus : make_pose(kEmStylus.rotation(), kEmStylus.translation() + kStylusShift);
+    for (std::uint32_t i = 0; i < 3; ++i) (void)e.push(em_sample(i, T_em_stylus, t, t + kEmLatency));
+    Sample ref = em_sample(0, kEmReference, t, t + kEmLatency);
+    ref.sensor_id = 3;
+    ref.pose = kEmReference;
+    const auto out = e.push(ref);
+    if (!out.empty()) reference.push_back(out[1]);
+    if (k % 3 != 0) continue;
+    (void)e.push(optical_sample(5, kOptStylus, t, t + kOpticalLatency));
+    if (jump_s == 0.0 && e.estimator(0).bias().jumps() > 0) jump_s = t;
+    if (jump_s == 0.0 || t < jump_s + 0.2) (void)e.push(optical_sample(7, kOptReference, t, t + kOpticalLatency));
+  }
+  ASSERT_GT(jump_s, 3.0) << "the stylus's residual jumped";
+  ASSERT_LT(jump_s, 3.2);
+  const auto at = [&](double t) {
+    return *std::find_if(reference.begin(), reference.end(), [t](const ToolPose& p) { return p.t_s >= t; });
+  };
+  EXPECT_EQ(at(2.9).status, TrackingStatus::Ok);
+  for (const double t : {jump_s + 0.3, jump_s + 1.0, 5.9}) {
+    EXPECT_NE(at(t).status, TrackingStatus::Ok) << t;
+    EXPECT_NE(at(t).flags & kFlagFieldChanged, 0u) << t;
+  }
+}
+
 TEST(FusionEngine, CreateNamesTheToolThatIsWrong) {
   const auto error_of = [](std::vector<ToolDefinition> tools, const EngineOptions& o = engine_options()) {
     auto e = FusionEngine::create(std::move(tools), registration_only(), o);

@@ -573,7 +573,7 @@ TEST(ToolEstimatorFused, AFieldChangeSeenElsewhereStopsTheBridgeOfAnOccludedTool
   run(est, 0, kOcclusionStart + kEmHz, script, rng, served);  // 1 s into the occlusion
   ASSERT_EQ(served.back().pose.status, TrackingStatus::Ok) << "bridged with the held bias";
   // Another tool saw the field change at 6 s: the held bias is suspect, the bridge stops.
-  est.distrust_bias(6.0);
+  est.distrust_bias(6.0, true);
   run(est, kOcclusionStart + kEmHz, kOcclusionEnd, script, rng, served);
   for (const Served& s : served) {
     if (s.t < 6.0 + 1e-9 || s.t >= t_of_tick(kOcclusionEnd)) continue;
@@ -587,15 +587,55 @@ TEST(ToolEstimatorFused, AFieldChangeSeenElsewhereStopsTheBridgeOfAnOccludedTool
   EXPECT_FALSE(est.bias().distrusted());
 }
 
-TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolLeavesItsBias) {
-  ToolEstimator est(0, FusionOptions{});
+TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolResettlesItsBiasOnce) {
+  const FusionOptions o;
+  ToolEstimator est(0, o);
   std::mt19937_64 rng(22);
   std::vector<Served> served;
   run(est, 0, 3 * kEmHz, Script{}, rng, served);
   ASSERT_TRUE(est.bias().trusted());
-  est.distrust_bias(t_of_tick(3 * kEmHz - 1));
+  // Later reports of a change already reported leave the bias.
+  est.distrust_bias(t_of_tick(3 * kEmHz - 1), false);
   EXPECT_TRUE(est.bias().trusted());
+  EXPECT_FALSE(est.bias().settling());
   EXPECT_FALSE(est.bias().distrusted());
+  // A new change: the bias keeps following the optics but is not held until settled.
+  const double t_change = t_of_tick(3 * kEmHz - 1);
+  est.distrust_bias(t_change, true);
+  EXPECT_TRUE(est.bias().trusted());
+  EXPECT_TRUE(est.bias().settling());
+  EXPECT_EQ(est.serve(t_change).flags & kFlagFieldChanged, 0u) << "seen: nothing to warn of";
+  // Occluded 0.2 s later, before it settled: no bridge with it.
+  Script script;
+  const double t_occluded = t_change + 0.2;
+  script.optical_visible = [t_occluded](double t) { return t < t_occluded; };
+  const std::size_t first = served.size();
+  run(est, 3 * kEmHz, 5 * kEmHz, script, rng, served);
+  int occluded = 0;
+  for (std::size_t k = first; k < served.size(); ++k) {
+    const Served& s = served[k];
+    if (s.t < t_occluded + o.limits.max_optical_age_s) continue;
+    ++occluded;
+    ASSERT_NE(s.pose.status, TrackingStatus::Ok) << s.t;
+    ASSERT_NE(s.pose.flags & kFlagFieldChanged, 0u) << s.t;
+  }
+  EXPECT_GT(occluded, kEmHz);
+}
+
+TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolIsForgottenOnceSettled) {
+  const FusionOptions o;
+  ToolEstimator est(0, o);
+  std::mt19937_64 rng(24);
+  std::vector<Served> served;
+  run(est, 0, 3 * kEmHz, Script{}, rng, served);
+  est.distrust_bias(t_of_tick(3 * kEmHz - 1), true);
+  // Seen for settle_s more: trusted again, and it bridges an occlusion.
+  Script script;
+  script.optical_visible = [](double t) { return !in_occlusion(t); };
+  run(est, 3 * kEmHz, kOcclusionStart + kEmHz / 2, script, rng, served);
+  EXPECT_TRUE(est.bias().trusted());
+  EXPECT_FALSE(est.bias().settling());
+  EXPECT_EQ(served.back().pose.status, TrackingStatus::Ok) << "bridged with the settled bias";
 }
 
 TEST(ToolEstimatorFused, DetectorFlagsOnMostRecentCyclesAreAChangeOfTheFieldLoneOnesNot) {

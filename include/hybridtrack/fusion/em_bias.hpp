@@ -28,7 +28,11 @@
 ///
 /// A change seen elsewhere (`distrust`): another tool saw the field change after this bias
 /// was last observed; the bias is not trusted until it has restarted from new observations
-/// and settled again.
+/// and settled again. A change reported while the optics see the tool (`resettle`) leaves
+/// the mean, which goes on following the residuals, but it is `settling` (not to be held
+/// through an occlusion) until it has been observed for `settle_s` since: a slow change
+/// (the table tilting over 5 s) moves the residual by less than a jump per frame, and the
+/// weighted mean lags it.
 ///
 /// Sudden change. A residual whose innovation |r - b| is beyond k_jump (per-axis sigma of
 /// the innovation) for `jump_count` observations in a row is a jump: the registration may be
@@ -88,6 +92,12 @@ class EmBiasTracker {
   /// is no longer trusted (`distrusted`) until it has restarted and settled; one observed
   /// since is kept.
   void distrust(double t_s);
+  /// The field changed at `t_s` while the optics see the tool: the mean may still lag the
+  /// change, so it is `settling` until it has been observed for `settle_s` since.
+  void resettle(double t_s);
+  /// A change was reported less than `settle_s` of observations ago (`resettle`): the bias
+  /// may correct EM while the optics see the tool, but is not held through an occlusion.
+  [[nodiscard]] bool settling() const { return started_ && last_t_s_ - change_seen_s_ < options_.settle_s; }
   /// Distrusted by a change seen elsewhere and not yet settled again.
   [[nodiscard]] bool distrusted() const { return distrusted_; }
 
@@ -136,6 +146,7 @@ class EmBiasTracker {
   double settled_since_s_ = 0.0;
   double last_t_s_ = 0.0;
   double last_jump_s_ = -std::numeric_limits<double>::infinity();
+  double change_seen_s_ = -std::numeric_limits<double>::infinity();  ///< the newest `resettle`
   Eigen::Vector3d b_p_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d b_r_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d rate_mm_s_ = Eigen::Vector3d::Zero();  ///< weighted mean of db/dt

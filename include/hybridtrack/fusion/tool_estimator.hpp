@@ -134,8 +134,12 @@ class ToolEstimator {
   /// The pose to serve at `t_s` (not earlier than the measurements given).
   [[nodiscard]] ToolPose serve(double t_s);
   /// The field changed at `t_s` where another tool saw it: a bias held from before is not
-  /// trusted (`EmBiasTracker::distrust`) unless the optics see the tool now (they check it).
-  void distrust_bias(double t_s);
+  /// trusted (`EmBiasTracker::distrust`). If the optics see the tool now and `new_change`
+  /// (the first report of this change), its bias goes on following them but is not held
+  /// through an occlusion until observed for `settle_s` since (`EmBiasTracker::resettle`):
+  /// a slow change (the table tilting) moves the residual less per frame than a jump, and
+  /// the weighted mean lags it.
+  void distrust_bias(double t_s, bool new_change);
   /// When this tool last saw the field change (s): its EM flagged by a detector on at least
   /// half its cycles (exponentially weighted over `kFieldChangeTauS`), or its bias jumped;
   /// -inf before any. A detector's lone false alarms (1 % of cycles) are no change.
