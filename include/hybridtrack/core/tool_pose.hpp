@@ -21,7 +21,8 @@ enum ToolPoseFlag : std::uint32_t {
   kFlagHandOver = 1u << 4,           ///< a source change is being smoothed out (included in the bound)
   /// Another tool saw the EM field change (detectors flagged its EM on at least half its
   /// recent cycles, or its bias jumped) after this tool's bias was last checked by the
-  /// optics: the held bias is not trusted.
+  /// optics, or less than the bias's settling time (1 s) before the optics lost this tool:
+  /// the held bias is not trusted.
   kFlagFieldChanged = 1u << 5,
   /// EM alone carries the pose and the calibration's local error where its sensors are
   /// (`field::LocalErrorMap`) is what puts its bound beyond the error limit: not `Ok` here.
