@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "background_process.hpp"
@@ -232,14 +233,15 @@ TEST_F(Hardware, TheWorkflowRunsOnAnAuroraAndAPolaris) {
   EXPECT_TRUE(s["ground_truth"].get<bool>());
   EXPECT_EQ(device(s, "em")["driver"], "ndi");
   EXPECT_EQ(device(s, "em")["faults"].get<int>(), 0);
-  for (const char* tool : {"Stylus", "Reference"}) {
+  for (const auto& [tool, min_ok_share] : {std::pair{"Stylus", 0.4}, std::pair{"Reference", 0.8}}) {
     const nlohmann::json& t = s["tools"][tool];
     // The Aurora session's sparse calibration (CV p95 about 2.5 mm) leaves the fused bound
     // near the 2 mm limit during hand-overs, and the clock's share (6.6 ms at 99.9 % from
-    // the configured 2 ms optical latency sd) adds 0.66 mm per 100 mm/s: 28 % of the Stylus'
-    // first 6 s were Uncertain in one run (3-10 % before the clock's share), never Ok beyond
-    // the limit.
-    EXPECT_GT(t["ok_share"].get<double>(), 0.6) << tool << ": " << t.dump();
+    // the configured 2 ms optical latency sd, more when the receive jitter measured on a
+    // loaded machine is larger) adds 0.66 mm per 100 mm/s: the Stylus was Ok 70-75 % of its
+    // first 6 s in eight runs on an idle machine and 50 % in one CI run beside other tests,
+    // the Reference 99 %; never Ok beyond the limit.
+    EXPECT_GT(t["ok_share"].get<double>(), min_ok_share) << tool << ": " << t.dump();
     EXPECT_LT(t["ok_error_mean_mm"].get<double>(), 0.5) << tool << ": " << t.dump();
     EXPECT_EQ(t["ok_above_limit"].get<int>(), 0) << tool << ": " << t.dump();
   }
