@@ -57,7 +57,7 @@ add_test(NAME Layering.HardwarePathIncludesNoSimulatorHeader
 hybridtrack_test(session_test
   SOURCES session/collector_test.cpp session/run_config_test.cpp session/device_session_test.cpp
           session/pose_tally_test.cpp session/session_outputs_test.cpp session/calibration_steps_test.cpp
-          session/receive_jitter_test.cpp
+          session/receive_jitter_test.cpp session/pose_history_test.cpp support/allocation_probe.cpp
   DEPS hybridtrack::session hybridtrack::io fmt::fmt)
 target_compile_definitions(session_test PRIVATE HYBRIDTRACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -10,6 +10,7 @@ hybridtrack_module(session
     dwell_records_csv.cpp
     freehand_pairs.cpp
     pose_csv_writer.cpp
+    pose_history.cpp
     pose_tally.cpp
     receive_jitter.cpp
     replay_samples.cpp
