@@ -295,79 +295,72 @@ TEST(FusionEngine, PosesCanBeServedRelativeToAReferenceTool) {
   EXPECT_NE(last[0].status, TrackingStatus::Ok) << "so is every pose relative to it";
 }
 
-// A change of the field one tool sees (here the stylus's bias jumps while the optics see
-// it) makes the bias an occluded tool holds suspect: its bridge stops, flagged.
-TEST(FusionEngine, AFieldChangeOneToolSeesStopsTheBridgeOfAnother) {
-  std::vector<ToolDefinition> tools = {tool_of("Stylus", 5, kLayout, {0, 1, 2}),
-                                       tool_of("Reference", 7, {Eigen::Vector3d::Zero()}, {3})};
-  auto made = FusionEngine::create(tools, registration_only(), engine_options());
-  ASSERT_TRUE(made) << made.error().message;
-  FusionEngine e = std::move(*made);
-  const Pose kEmReference = kOptEm.inverse() * kOptReference;
-  const Eigen::Vector3d kStylusShift(6.0, 0.0, 0.0);  // the stylus's EM residual after 4 s (mm)
+/// Six seconds of a stylus (three sensors) and a single-sensor reference, EM at 150 Hz and
+/// the optics every third cycle: the stylus's EM residual steps by 6 mm at `shift_s` (its
+/// bias jumps while the optics see it); the optics see the reference while
+/// `reference_seen(t, engine)`. The reference's served poses.
+struct FieldChangeRun {
   std::vector<ToolPose> reference;
-  for (int k = 0; k < 6 * 150; ++k) {  // 150 Hz EM, optics every third cycle
-    const double t = k / 150.0;
-    const Pose T_em_stylus =
-        t < 4.0 ? kEmStylus : make_pose(kEmStylus.rotation(), kEmStylus.translation() + kStylusShift);
-    for (std::uint32_t i = 0; i < 3; ++i) (void)e.push(em_sample(i, T_em_stylus, t, t + kEmLatency));
-    Sample ref = em_sample(0, kEmReference, t, t + kEmLatency);
-    ref.sensor_id = 3;
-    ref.pose = kEmReference;
-    const auto out = e.push(ref);
-    if (!out.empty()) reference.push_back(out[1]);
-    if (k % 3 != 0) continue;
-    (void)e.push(optical_sample(5, kOptStylus, t, t + kOpticalLatency));
-    if (t < 3.0) (void)e.push(optical_sample(7, kOptReference, t, t + kOpticalLatency));  // occluded from 3 s
-  }
-  const auto at = [&](double t) {
-    return *std::find_if(reference.begin(), reference.end(), [t](const ToolPose& p) { return p.t_s >= t; });
-  };
-  EXPECT_EQ(at(3.5).status, TrackingStatus::Ok) << "bridged with the held bias";
-  EXPECT_EQ(at(3.5).flags & kFlagFieldChanged, 0u);
-  EXPECT_GT(e.estimator(0).bias().jumps(), 0u) << "the stylus's residual jumped";
-  EXPECT_NE(at(4.5).status, TrackingStatus::Ok);
-  EXPECT_NE(at(4.5).flags & kFlagFieldChanged, 0u);
-  EXPECT_NE(at(5.9).status, TrackingStatus::Ok);
-}
+  double stylus_jump_s = 0.0;  ///< the optical frame at which the stylus's bias had jumped; 0: none
 
-// The same change while the optics still see the reference: its bias is not trusted until
-// it has settled on residuals since, so an occlusion 0.2 s later is not bridged with a mean
-// that may still hold the field from before (a table tilt moves it slowly, frame by frame).
-TEST(FusionEngine, AFieldChangeJustBeforeAnOcclusionStopsTheBridgeToo) {
+  [[nodiscard]] const ToolPose& at(double t) const {
+    return *std::find_if(reference.begin(), reference.end(), [t](const ToolPose& p) { return p.t_s >= t; });
+  }
+};
+
+template <class Seen>
+FieldChangeRun run_field_change(double shift_s, Seen reference_seen) {
   std::vector<ToolDefinition> tools = {tool_of("Stylus", 5, kLayout, {0, 1, 2}),
                                        tool_of("Reference", 7, {Eigen::Vector3d::Zero()}, {3})};
   auto made = FusionEngine::create(tools, registration_only(), engine_options());
-  ASSERT_TRUE(made) << made.error().message;
+  EXPECT_TRUE(made) << made.error().message;
   FusionEngine e = std::move(*made);
   const Pose kEmReference = kOptEm.inverse() * kOptReference;
   const Eigen::Vector3d kStylusShift(6.0, 0.0, 0.0);
-  double jump_s = 0.0;
-  std::vector<ToolPose> reference;
+  FieldChangeRun run;
   for (int k = 0; k < 6 * 150; ++k) {
     const double t = k / 150.0;
     const Pose T_em_stylus =
-        t < 3.0 ? kEmStylus : make_pose(kEmStylus.rotation(), kEmStylus.translation() + kStylusShift);
+        t < shift_s ? kEmStylus : make_pose(kEmStylus.rotation(), kEmStylus.translation() + kStylusShift);
     for (std::uint32_t i = 0; i < 3; ++i) (void)e.push(em_sample(i, T_em_stylus, t, t + kEmLatency));
     Sample ref = em_sample(0, kEmReference, t, t + kEmLatency);
     ref.sensor_id = 3;
     ref.pose = kEmReference;
     const auto out = e.push(ref);
-    if (!out.empty()) reference.push_back(out[1]);
+    if (!out.empty()) run.reference.push_back(out[1]);
     if (k % 3 != 0) continue;
     (void)e.push(optical_sample(5, kOptStylus, t, t + kOpticalLatency));
-    if (jump_s == 0.0 && e.estimator(0).bias().jumps() > 0) jump_s = t;
-    if (jump_s == 0.0 || t < jump_s + 0.2) (void)e.push(optical_sample(7, kOptReference, t, t + kOpticalLatency));
+    if (run.stylus_jump_s == 0.0 && e.estimator(0).bias().jumps() > 0) run.stylus_jump_s = t;
+    if (reference_seen(t, run)) (void)e.push(optical_sample(7, kOptReference, t, t + kOpticalLatency));
   }
-  ASSERT_GT(jump_s, 3.0) << "the stylus's residual jumped";
-  ASSERT_LT(jump_s, 3.2);
-  const auto at = [&](double t) {
-    return *std::find_if(reference.begin(), reference.end(), [t](const ToolPose& p) { return p.t_s >= t; });
-  };
-  EXPECT_EQ(at(2.9).status, TrackingStatus::Ok);
-  for (const double t : {jump_s + 0.3, jump_s + 1.0, 5.9}) {
-    EXPECT_NE(at(t).status, TrackingStatus::Ok) << t;
-    EXPECT_NE(at(t).flags & kFlagFieldChanged, 0u) << t;
+  return run;
+}
+
+// A change of the field one tool sees (here the stylus's bias jumps while the optics see
+// it) makes the bias an occluded tool holds suspect: its bridge stops, flagged.
+TEST(FusionEngine, AFieldChangeOneToolSeesStopsTheBridgeOfAnother) {
+  const FieldChangeRun run = run_field_change(4.0, [](double t, const FieldChangeRun&) { return t < 3.0; });
+  EXPECT_EQ(run.at(3.5).status, TrackingStatus::Ok) << "bridged with the held bias";
+  EXPECT_EQ(run.at(3.5).flags & kFlagFieldChanged, 0u);
+  EXPECT_GT(run.stylus_jump_s, 4.0) << "the stylus's residual jumped";
+  EXPECT_NE(run.at(4.5).status, TrackingStatus::Ok);
+  EXPECT_NE(run.at(4.5).flags & kFlagFieldChanged, 0u);
+  EXPECT_NE(run.at(5.9).status, TrackingStatus::Ok);
+}
+
+// The same change while the optics still see the reference: its bias is not held until it
+// has settled on residuals since, so an occlusion 0.2 s later is not bridged with a mean
+// that may still hold the field from before (a table tilt moves it slowly, frame by frame).
+TEST(FusionEngine, AFieldChangeJustBeforeAnOcclusionStopsTheBridgeToo) {
+  const FieldChangeRun run = run_field_change(3.0, [](double t, const FieldChangeRun& r) {
+    return r.stylus_jump_s == 0.0 || t < r.stylus_jump_s + 0.2;
+  });
+  ASSERT_GT(run.stylus_jump_s, 3.0) << "the stylus's residual jumped";
+  ASSERT_LT(run.stylus_jump_s, 3.2);
+  EXPECT_EQ(run.at(2.9).status, TrackingStatus::Ok);
+  for (const double t : {run.stylus_jump_s + 0.3, run.stylus_jump_s + 1.0, 5.9}) {
+    EXPECT_NE(run.at(t).status, TrackingStatus::Ok) << t;
+    EXPECT_NE(run.at(t).flags & kFlagFieldChanged, 0u) << t;
   }
 }
 
