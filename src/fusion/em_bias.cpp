@@ -50,6 +50,13 @@ void EmBiasTracker::resettle(double t_s) {
   if (started_) change_seen_s_ = std::max(change_seen_s_, t_s);
 }
 
+void EmBiasTracker::abandon() {
+  if (!started_) return;
+  started_ = false;  // the next observation restarts it
+  trusted_ = false;
+  distrusted_ = true;
+}
+
 void EmBiasTracker::restart(double t_s, const Eigen::Vector3d& r_p, const Eigen::Vector3d& r_r) {
   started_ = true;
   trusted_ = false;

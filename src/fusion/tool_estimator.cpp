@@ -200,11 +200,11 @@ void ToolEstimator::on_em(const EmToolMeasurement& m) {
   const bool optical_current = m.t_s - last_optical_fused_s_ <= options_.limits.max_optical_age_s;
   Pose T = m.T_ref_tool;
   bool with_bias = false;
-  if (bias_.trusted() && !bias_.unusual() && (optical_current ? bias_.calm() : !bias_.settling())) {
+  if (!optical_current && bias_.settling()) bias_.abandon();  // lost before it settled on a change
+  if (bias_.trusted() && !bias_.unusual() && (!optical_current || bias_.calm())) {
     T = bias_.apply(m.T_ref_tool);
     with_bias = true;
-  } else if (optical_current || bias_.jumps() > 0 || bias_.distrusted() || bias_.settling() ||
-             m.status != TrackingStatus::Ok) {
+  } else if (optical_current || bias_.jumps() > 0 || bias_.distrusted() || m.status != TrackingStatus::Ok) {
     // With the optics in view an unsettled EM pose adds only its error; after a jump, or a
     // change of the field seen elsewhere, it is suspect; outside the calibrated volume it
     // is uncorrected.
@@ -268,7 +268,7 @@ ToolPose ToolEstimator::serve(double t_s) {
     if (em_status_ == TrackingStatus::OutOfVolume) flags |= kFlagEmOutOfVolume;
   }
   if (bias_.unusual() || (bias_.jumps() > 0 && !bias_.trusted())) flags |= kFlagRegistrationDrift;
-  if (bias_.distrusted() || (bias_.settling() && (flags & kFlagOccluded) != 0)) flags |= kFlagFieldChanged;
+  if (bias_.distrusted()) flags |= kFlagFieldChanged;
 
   ToolPose out;
   if (options_.mode == FusionMode::Arbitration) {

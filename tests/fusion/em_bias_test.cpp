@@ -277,7 +277,7 @@ TEST(EmBiasTracker, AChangeSeenElsewhereDistrustsAHeldBiasUntilItSettlesAgain) {
   EXPECT_EQ(tracker.jumps(), 0u);
 }
 
-TEST(EmBiasTracker, AChangeReportedWhileSeenLeavesTheMeanButItSettlesAgainBeforeItIsHeld) {
+TEST(EmBiasTracker, AChangeReportedWhileSeenLeavesTheMeanButItMustSettleAgainBeforeItIsHeld) {
   const ConstantResidual world;
   const EmBiasOptions o;
   EmBiasTracker tracker(o);
@@ -310,6 +310,20 @@ TEST(EmBiasTracker, AChangeReportedWhileSeenLeavesTheMeanButItSettlesAgainBefore
   EXPECT_FALSE(tracker.settling());
   tracker.resettle(t_of(200));
   EXPECT_TRUE(tracker.settling());
+  // Lost while settling: not held, and restarted (from the new residual) when seen again.
+  tracker.abandon();
+  EXPECT_FALSE(tracker.trusted());
+  EXPECT_TRUE(tracker.distrusted());
+  EXPECT_TRUE(std::isinf(tracker.bound_mm(t_of(200), world.T_true.translation())));
+  const Eigen::Vector3d shift(0.0, 2.0, 0.0);
+  for (int k = 300; k <= 400; ++k) {
+    const double t = t_of(k);
+    (void)world.observe(tracker, t, rng, shift);
+    ASSERT_EQ(tracker.trusted(), t - t_of(300) >= o.settle_s - 1e-9) << t;
+  }
+  EXPECT_FALSE(tracker.distrusted());
+  EXPECT_FALSE(tracker.settling());
+  EXPECT_LT((tracker.position_mm() - (world.b + shift)).norm(), 0.3);
 }
 
 TEST(EmBiasTracker, ResetForgetsEverything) {

@@ -620,19 +620,12 @@ TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolResettlesItsBiasOnc
     ASSERT_NE(s.pose.flags & kFlagFieldChanged, 0u) << s.t;
   }
   EXPECT_GT(occluded, kEmHz);
-}
-
-TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolIsForgottenOnceSettled) {
-  const FusionOptions o;
-  ToolEstimator est(0, o);
-  std::mt19937_64 rng(24);
-  std::vector<Served> served;
-  run(est, 0, 3 * kEmHz, Script{}, rng, served);
-  est.distrust_bias(t_of_tick(3 * kEmHz - 1), true);
-  // Seen for settle_s more: trusted again, and it bridges an occlusion.
-  Script script;
-  script.optical_visible = [](double t) { return !in_occlusion(t); };
-  run(est, 3 * kEmHz, kOcclusionStart + kEmHz / 2, script, rng, served);
+  EXPECT_TRUE(est.bias().distrusted()) << "dropped when the optics lost it";
+  // Seen again from 5 s: it restarts and settles (1 s), then bridges the next occlusion (7 s on).
+  script.optical_visible = [](double t) { return t >= 5.0 && t < 7.0; };
+  run(est, 5 * kEmHz, 5 * kEmHz + kEmHz / 2, script, rng, served);
+  EXPECT_FALSE(est.bias().trusted()) << "restarted at 5 s";
+  run(est, 5 * kEmHz + kEmHz / 2, 7 * kEmHz + kEmHz / 2, script, rng, served);
   EXPECT_TRUE(est.bias().trusted());
   EXPECT_FALSE(est.bias().settling());
   EXPECT_EQ(served.back().pose.status, TrackingStatus::Ok) << "bridged with the settled bias";

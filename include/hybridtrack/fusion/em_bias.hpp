@@ -29,10 +29,11 @@
 /// A change seen elsewhere (`distrust`): another tool saw the field change after this bias
 /// was last observed; the bias is not trusted until it has restarted from new observations
 /// and settled again. A change reported while the optics see the tool (`resettle`) leaves
-/// the mean, which goes on following the residuals, but it is `settling` (not to be held
-/// through an occlusion) until it has been observed for `settle_s` since: a slow change
-/// (the table tilting over 5 s) moves the residual by less than a jump per frame, and the
-/// weighted mean lags it.
+/// the mean, which goes on following the residuals, but it is `settling` until it has been
+/// observed for `settle_s` since: a slow change (the table tilting over 5 s) moves the
+/// residual by less than a jump per frame, and the weighted mean lags it. A bias the optics
+/// lose while it is settling is not held (`abandon`): distrusted, it restarts and settles
+/// when they see the tool again.
 ///
 /// Sudden change. A residual whose innovation |r - b| is beyond k_jump (per-axis sigma of
 /// the innovation) for `jump_count` observations in a row is a jump: the registration may be
@@ -98,6 +99,9 @@ class EmBiasTracker {
   /// A change was reported less than `settle_s` of observations ago (`resettle`): the bias
   /// may correct EM while the optics see the tool, but is not held through an occlusion.
   [[nodiscard]] bool settling() const { return started_ && last_t_s_ - change_seen_s_ < options_.settle_s; }
+  /// The optics lost the tool while the bias was settling: it is not held but `distrusted`,
+  /// and restarts from the next observation.
+  void abandon();
   /// Distrusted by a change seen elsewhere and not yet settled again.
   [[nodiscard]] bool distrusted() const { return distrusted_; }
 
