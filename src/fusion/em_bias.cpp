@@ -40,10 +40,8 @@ void EmBiasTracker::reset() {
 }
 
 void EmBiasTracker::distrust(double t_s) {
-  if (!started_ || last_t_s_ >= t_s) return;  // nothing held, or it has seen the field since
-  started_ = false;  // the next observation restarts it
-  trusted_ = false;
-  distrusted_ = true;
+  if (last_t_s_ >= t_s) return;  // it has seen the field since
+  abandon();
 }
 
 void EmBiasTracker::resettle(double t_s) {
@@ -51,8 +49,8 @@ void EmBiasTracker::resettle(double t_s) {
 }
 
 void EmBiasTracker::abandon() {
-  if (!started_) return;
-  started_ = false;  // the next observation restarts it
+  if (!started_) return;  // nothing held
+  started_ = false;       // the next observation restarts it
   trusted_ = false;
   distrusted_ = true;
 }

@@ -23,25 +23,15 @@ std::string_view to_string(HistoryEventKind kind) noexcept {
 }
 
 PoseHistory::PoseHistory(std::size_t tools, double span_s, double bucket_s, std::size_t max_events)
-    : bucket_s_(std::isfinite(bucket_s) && bucket_s > 0.0 ? bucket_s : 0.05), tools_(tools),
-      events_(std::max<std::size_t>(max_events, 1)) {
+    : bucket_s_(std::isfinite(bucket_s) && bucket_s > 0.0 ? bucket_s : 0.05), tools_(tools) {
   const double span = std::isfinite(span_s) && span_s > 0.0 ? span_s : 60.0;
   const auto capacity = static_cast<std::size_t>(std::max(1.0, std::ceil(span / bucket_s_)));
-  for (ToolRing& t : tools_) t.ring.resize(capacity);
-}
-
-void PoseHistory::close(ToolRing& tool) {
-  tool.ring[tool.next] = tool.open;
-  tool.next = (tool.next + 1) % tool.ring.size();
-  tool.count = std::min(tool.count + 1, tool.ring.size());
-  tool.has_open = false;
+  for (ToolRing& t : tools_) t.closed.items.resize(capacity);
+  events_.items.resize(std::max<std::size_t>(max_events, 1));
 }
 
 void PoseHistory::note(const HistoryEvent& event) {
-  if (events_count_ == events_.size()) ++events_dropped_;
-  events_[events_next_] = event;
-  events_next_ = (events_next_ + 1) % events_.size();
-  events_count_ = std::min(events_count_ + 1, events_.size());
+  if (!events_.push(event)) ++events_dropped_;
 }
 
 void PoseHistory::add(std::span<const JudgedPose> poses) {
@@ -54,7 +44,10 @@ void PoseHistory::add(std::span<const JudgedPose> poses) {
     const double start = std::floor(p.t_s / bucket_s_) * bucket_s_;
     // A later bucket closes the open one; an earlier time (a clock that stepped back) joins
     // the open bucket rather than reorder the past.
-    if (tool.has_open && start > tool.open.t_s + 0.5 * bucket_s_) close(tool);
+    if (tool.has_open && start > tool.open.t_s + 0.5 * bucket_s_) {
+      (void)tool.closed.push(tool.open);
+      tool.has_open = false;
+    }
     if (!tool.has_open) {
       tool.open = HistoryBucket{};
       tool.open.t_s = start;
@@ -94,27 +87,14 @@ void PoseHistory::add(std::span<const JudgedPose> poses) {
 }
 
 std::vector<HistoryBucket> PoseHistory::buckets(std::size_t tool, double after_s) const {
-  std::vector<HistoryBucket> out;
   std::lock_guard lock(mutex_);
-  if (tool >= tools_.size()) return out;
-  const ToolRing& t = tools_[tool];
-  out.reserve(t.count);
-  for (std::size_t i = 0; i < t.count; ++i) {
-    const HistoryBucket& b = t.ring[(t.next + t.ring.size() - t.count + i) % t.ring.size()];
-    if (b.t_s > after_s) out.push_back(b);
-  }
-  return out;
+  if (tool >= tools_.size()) return {};
+  return tools_[tool].closed.copy_if([after_s](const HistoryBucket& b) { return b.t_s > after_s; });
 }
 
 std::vector<HistoryEvent> PoseHistory::events(double after_s) const {
-  std::vector<HistoryEvent> out;
   std::lock_guard lock(mutex_);
-  out.reserve(events_count_);
-  for (std::size_t i = 0; i < events_count_; ++i) {
-    const HistoryEvent& e = events_[(events_next_ + events_.size() - events_count_ + i) % events_.size()];
-    if (e.t_s > after_s) out.push_back(e);
-  }
-  return out;
+  return events_.copy_if([after_s](const HistoryEvent& e) { return e.t_s > after_s; });
 }
 
 std::uint64_t PoseHistory::events_dropped() const {

@@ -594,13 +594,13 @@ TEST(ToolEstimatorFused, AFieldChangeWhileTheOpticsSeeTheToolResettlesItsBiasOnc
   std::vector<Served> served;
   run(est, 0, 3 * kEmHz, Script{}, rng, served);
   ASSERT_TRUE(est.bias().trusted());
+  const double t_change = t_of_tick(3 * kEmHz - 1);
   // Later reports of a change already reported leave the bias.
-  est.distrust_bias(t_of_tick(3 * kEmHz - 1), false);
+  est.distrust_bias(t_change, false);
   EXPECT_TRUE(est.bias().trusted());
   EXPECT_FALSE(est.bias().settling());
   EXPECT_FALSE(est.bias().distrusted());
   // A new change: the bias keeps following the optics but is not held until settled.
-  const double t_change = t_of_tick(3 * kEmHz - 1);
   est.distrust_bias(t_change, true);
   EXPECT_TRUE(est.bias().trusted());
   EXPECT_TRUE(est.bias().settling());

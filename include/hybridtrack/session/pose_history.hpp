@@ -82,23 +82,45 @@ class PoseHistory {
   [[nodiscard]] std::size_t tools() const { return tools_.size(); }
 
  private:
-  struct ToolRing {
-    std::vector<HistoryBucket> ring;  ///< closed buckets, capacity span / bucket
+  /// Fixed capacity, keeps the newest items.
+  template <class T>
+  struct Ring {
+    std::vector<T> items;  ///< capacity: sized once
     std::size_t next = 0, count = 0;
+    /// Adds `item`; false when it took the place of the oldest.
+    bool push(const T& item) {
+      const bool had_room = count < items.size();
+      items[next] = item;
+      next = (next + 1) % items.size();
+      if (had_room) ++count;
+      return had_room;
+    }
+    /// The items for which `keep(item)` holds, oldest first.
+    template <class Keep>
+    [[nodiscard]] std::vector<T> copy_if(Keep keep) const {
+      std::vector<T> out;
+      out.reserve(count);
+      for (std::size_t i = 0; i < count; ++i) {
+        const T& item = items[(next + items.size() - count + i) % items.size()];
+        if (keep(item)) out.push_back(item);
+      }
+      return out;
+    }
+  };
+  struct ToolRing {
+    Ring<HistoryBucket> closed;  ///< capacity span / bucket
     HistoryBucket open;
     bool has_open = false;
     bool served = false;  ///< a pose was served (edges need one before)
     TrackingStatus last_status = TrackingStatus::Ok;
     std::uint32_t last_flags = 0;
   };
-  void close(ToolRing& tool);
   void note(const HistoryEvent& event);
 
   double bucket_s_;
   mutable std::mutex mutex_;
   std::vector<ToolRing> tools_;
-  std::vector<HistoryEvent> events_;  ///< ring, capacity max_events
-  std::size_t events_next_ = 0, events_count_ = 0;
+  Ring<HistoryEvent> events_;  ///< capacity max_events
   std::uint64_t events_dropped_ = 0;
 };
 
